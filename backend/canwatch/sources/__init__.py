@@ -1,0 +1,1 @@
+"""Frame sources: live python-can buses, replayed logs, the built-in demo robot."""
