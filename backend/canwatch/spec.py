@@ -103,7 +103,9 @@ def build_tables(ids: dict[str, Any], heartbeat: dict[str, Any]) -> SpecTables:
             length=int(lay["length"]),
             period_ms=float(lay["period_ms"]),
             fields=tuple(
-                HeartbeatField(f["name"], int(f["start"]), int(f["length"]), f.get("type") == "bool")
+                HeartbeatField(
+                    f["name"], int(f["start"]), int(f["length"]), f.get("type") == "bool"
+                )
                 for f in lay["fields"]
             ),
         )
@@ -119,11 +121,20 @@ def build_tables(ids: dict[str, Any], heartbeat: dict[str, Any]) -> SpecTables:
         device_type_reserved=_reserved(ids["device_type_reserved"]),
         manufacturer_reserved=_reserved(ids["manufacturer_reserved"]),
         broadcasts=MappingProxyType(
-            {int(b["value"]): Broadcast(int(b["value"]), b["name"], b["severity"]) for b in ids["broadcasts"]}
+            {
+                int(b["value"]): Broadcast(int(b["value"]), b["name"], b["severity"])
+                for b in ids["broadcasts"]
+            }
         ),
-        tournament_names=MappingProxyType({int(t["value"]): t["name"] for t in ids["tournament_types"]}),
-        tournament_short=MappingProxyType({int(t["value"]): t["short"] for t in ids["tournament_types"]}),
-        known_ids=MappingProxyType({int(k["arbitration_id"]): k["name"] for k in ids.get("known_ids", [])}),
+        tournament_names=MappingProxyType(
+            {int(t["value"]): t["name"] for t in ids["tournament_types"]}
+        ),
+        tournament_short=MappingProxyType(
+            {int(t["value"]): t["short"] for t in ids["tournament_types"]}
+        ),
+        known_ids=MappingProxyType(
+            {int(k["arbitration_id"]): k["name"] for k in ids.get("known_ids", [])}
+        ),
         heartbeat_layouts=layouts,
     )
 

@@ -19,13 +19,13 @@ broadcast (e.g. Redux 0x000E0000). Standard 11-bit ids are outside the FRC schem
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from typing import NamedTuple
 
 from canwatch.spec import SpecTables
 
 
-class IdKind(str, Enum):
+class IdKind(StrEnum):
     DEVICE = "device"  # an addressed FRC device (type 1-31)
     BROADCAST = "broadcast"  # type 0, manufacturer 0: global broadcast
     VENDOR_BROADCAST = "vendor_broadcast"  # type 0, manufacturer != 0
@@ -67,9 +67,7 @@ def encode_id(
     ):
         if not 0 <= value < (1 << bits):
             raise ValueError(f"{name} {value} does not fit in {bits} bits")
-    return (
-        device_type << 24 | manufacturer << 16 | api_class << 10 | api_index << 6 | device_number
-    )
+    return device_type << 24 | manufacturer << 16 | api_class << 10 | api_index << 6 | device_number
 
 
 def id_kind(arbitration_id: int, is_extended: bool) -> IdKind:
@@ -110,6 +108,8 @@ def describe_id(arbitration_id: int, is_extended: bool, spec: SpecTables) -> dic
     }
     if kind is IdKind.BROADCAST:
         out["broadcast_name"] = (
-            spec.broadcast_name(f.api_index) if f.api_class == 0 else f"Reserved (class {f.api_class})"
+            spec.broadcast_name(f.api_index)
+            if f.api_class == 0
+            else f"Reserved (class {f.api_class})"
         )
     return out

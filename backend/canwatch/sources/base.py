@@ -13,14 +13,14 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 from canwatch.frame import Frame
 
 FrameSink = Callable[[Sequence[Frame]], None]
 
 
-class SourceStatus(str, Enum):
+class SourceStatus(StrEnum):
     WAITING = "waiting"  # created, not started
     CONNECTING = "connecting"  # opening the bus / file
     ACTIVE = "active"  # delivering frames
@@ -90,7 +90,7 @@ class FrameSource(ABC):
             self.close()
         self.set_status(SourceStatus.STOPPED)
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook: most sources hold nothing
         """Release the bus or file; safe to call twice."""
 
     def describe(self) -> dict[str, object]:

@@ -1,0 +1,172 @@
+"""Command line: ``canwatch analyze | demo | serve``.
+
+Usage errors and unreadable inputs are one clear line on stderr and exit code 2,
+never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from canwatch import __version__
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A problem with the user's input: printed as one line, exit code 2."""
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
+    return value
+
+
+def _bitrate(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer bit rate: {text!r}") from None
+    if not 10_000 <= value <= 16_000_000:
+        raise argparse.ArgumentTypeError(f"bit rate out of range (10000..16000000): {text!r}")
+    return value
+
+
+def _add_monitor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--roster", type=Path, help="TOML file of the devices the robot should have")
+    p.add_argument(
+        "--offline-after",
+        type=_positive,
+        default=0.5,
+        metavar="S",
+        help="call a device offline after S seconds of silence (default 0.5; slower devices get 3x their period)",
+    )
+    p.add_argument(
+        "--bitrate", type=_bitrate, default=1_000_000, help="nominal bit rate (default 1000000)"
+    )
+    p.add_argument("--data-bitrate", type=_bitrate, default=None, help="CAN FD data bit rate")
+    p.add_argument(
+        "--load-threshold",
+        type=_positive,
+        default=80.0,
+        metavar="PERCENT",
+        help="bus_load_high above this utilization for a full second (default 80)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="canwatch", description="Watch the CAN bus of an FRC robot."
+    )
+    parser.add_argument("--version", action="version", version=f"canwatch {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    analyze = sub.add_parser("analyze", help="analyze a recorded log headless and print a report")
+    analyze.add_argument(
+        "log", type=Path, help="log file (.log candump, .asc, .blf, .trc, .csv, .db, .gz)"
+    )
+    analyze.add_argument("--format", choices=("json", "text"), default="text")
+    analyze.add_argument(
+        "--bus", dest="default_bus", default="can0", help="bus name for formats without one"
+    )
+    _add_monitor_options(analyze)
+
+    demo = sub.add_parser("demo", help="the built-in simulated robot")
+    demo.add_argument(
+        "--write", type=Path, required=True, metavar="LOG", help="write a candump .log"
+    )
+    demo.add_argument("--duration", type=_positive, default=180.0, metavar="S")
+    demo.add_argument("--seed", type=int, default=1)
+    return parser
+
+
+def _monitor(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from canwatch.monitor.monitor import Monitor, MonitorSettings
+    from canwatch.monitor.roster import RosterError, load_roster
+    from canwatch.spec import load_spec
+
+    roster = None
+    if args.roster is not None:
+        try:
+            roster = load_roster(args.roster)
+        except RosterError as exc:
+            raise UsageError(str(exc)) from None
+    settings = MonitorSettings(
+        offline_after=args.offline_after,
+        nominal_bitrate=args.bitrate,
+        data_bitrate=args.data_bitrate,
+        bus_load_threshold=args.load_threshold / 100.0,
+    )
+    return Monitor(load_spec(), settings, roster)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from canwatch.pipeline import Pipeline
+    from canwatch.report import analyze_report
+    from canwatch.report_text import render_text
+    from canwatch.sources.readers import LogOpenError, open_log
+
+    monitor = _monitor(args)
+    try:
+        reader = open_log(args.log, default_bus=args.default_bus)
+    except LogOpenError as exc:
+        raise UsageError(str(exc)) from None
+    Pipeline(monitor).feed_all(reader)
+    stats = reader.stats
+    for line_no, reason in stats.bad_line_samples:
+        print(f"{args.log}:{line_no}: skipped: {reason}", file=sys.stderr)
+    if stats.bad_lines > len(stats.bad_line_samples):
+        print(f"{args.log}: {stats.bad_lines} bad lines in all", file=sys.stderr)
+    if stats.error:
+        print(f"{args.log}: stopped early: {stats.error}", file=sys.stderr)
+    report = analyze_report(monitor, bad_lines=stats.bad_lines)
+    if stats.error:
+        report["read_error"] = stats.error
+    if args.format == "json":
+        json.dump(report, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(render_text(report))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from canwatch.sources.demo import write_demo_log
+
+    try:
+        count = write_demo_log(args.write, args.duration, seed=args.seed)
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.write}: {exc.strerror or exc}") from None
+    print(
+        f"wrote {count} frames ({args.duration:g} s of the demo robot) to {args.write}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    commands = {"analyze": cmd_analyze, "demo": cmd_demo}
+    try:
+        return commands[args.command](args)
+    except UsageError as exc:
+        print(f"canwatch: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:  # `canwatch analyze x.log | head`
+        return 0
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

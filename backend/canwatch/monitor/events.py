@@ -1,0 +1,201 @@
+"""Events (history) and active alarms (conditions holding now), on log time.
+
+Every event carries the device it is about and the match context of its bus (from
+the latest heartbeat), so "SPARK 12 offline" can be read as "... in Q42 teleop, T-45 s".
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+Severity = Literal["critical", "warning", "info"]
+SEVERITY_RANK: dict[str, int] = {"critical": 0, "warning": 1, "info": 2}
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceRef:
+    bus: str
+    device_type: int
+    manufacturer: int
+    device_number: int
+    name: str | None = None
+
+    @property
+    def key(self) -> str:
+        return f"{self.bus}/{self.device_type}/{self.manufacturer}/{self.device_number}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "bus": self.bus,
+            "device_type": self.device_type,
+            "manufacturer": self.manufacturer,
+            "device_number": self.device_number,
+            "name": self.name,
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class MatchContext:
+    mode: str
+    match_number: int
+    match_time: int
+    tournament_type: int
+    tournament_short: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "match_number": self.match_number,
+            "match_time": self.match_time,
+            "tournament_type": self.tournament_type,
+        }
+
+    def describe(self) -> str:
+        """E.g. ``Q42 teleop, T-45 s``; no match number outside an FMS match."""
+        parts = []
+        if self.match_number:
+            parts.append(f"{self.tournament_short or 'M'}{self.match_number}")
+        parts.append(self.mode)
+        text = " ".join(parts)
+        if self.match_time != 255:
+            text += f", T-{self.match_time} s"
+        return text
+
+
+@dataclass(slots=True)
+class Event:
+    seq: int
+    t: float
+    bus: str
+    kind: str
+    severity: Severity
+    message: str
+    device: DeviceRef | None
+    match: MatchContext | None
+    fields: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "seq": self.seq,
+            "t": self.t,
+            "bus": self.bus,
+            "kind": self.kind,
+            "severity": self.severity,
+            "message": self.message,
+            "device": self.device.to_dict() if self.device else None,
+            "match": self.match.to_dict() if self.match else None,
+        }
+        out.update(self.fields)
+        return out
+
+
+@dataclass(slots=True)
+class Alarm:
+    key: str
+    kind: str
+    severity: Severity
+    since: float
+    bus: str
+    message: str
+    device: DeviceRef | None
+    match: MatchContext | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "key": self.key,
+            "kind": self.kind,
+            "severity": self.severity,
+            "since": self.since,
+            "bus": self.bus,
+            "message": self.message,
+            "device": self.device.to_dict() if self.device else None,
+            "match": self.match.to_dict() if self.match else None,
+        }
+
+
+class EventLog:
+    """Bounded event history with increasing ``seq`` and 1 s folding of repeats.
+
+    Folding (same ``fold_key`` within ``fold_window`` s of the first) bumps ``count`` on
+    the existing event instead of adding one, so an error-frame storm cannot flood the
+    history; the folded event is reported again as changed (same ``seq``).
+    """
+
+    def __init__(self, maxlen: int = 10_000) -> None:
+        self.events: deque[Event] = deque(maxlen=maxlen)
+        self.total = 0
+        self._seq = 0
+        self._folds: dict[str, Event] = {}
+        self.changed: list[Event] = []  # new or re-counted since the last drain
+
+    def emit(
+        self,
+        t: float,
+        bus: str,
+        kind: str,
+        severity: Severity,
+        message: str,
+        device: DeviceRef | None = None,
+        match: MatchContext | None = None,
+        fold_key: str | None = None,
+        fold_window: float = 1.0,
+        **fields: Any,
+    ) -> Event:
+        if fold_key is not None:
+            prev = self._folds.get(fold_key)
+            if prev is not None and 0.0 <= t - prev.t <= fold_window:
+                prev.fields["count"] = int(prev.fields.get("count", 1)) + 1
+                self.changed.append(prev)
+                return prev
+        self._seq += 1
+        self.total += 1
+        if fold_key is not None:
+            fields.setdefault("count", 1)
+        event = Event(self._seq, t, bus, kind, severity, message, device, match, fields)
+        if fold_key is not None:
+            self._folds[fold_key] = event
+            if len(self._folds) > 1024:  # folding is best effort; bound the index
+                self._folds.clear()
+                self._folds[fold_key] = event
+        self.events.append(event)
+        self.changed.append(event)
+        return event
+
+    def drain_changed(self) -> list[Event]:
+        changed, self.changed = self.changed, []
+        # a folded event may appear several times; keep its last position once
+        unique = {e.seq: e for e in changed}
+        return sorted(unique.values(), key=lambda e: e.seq)
+
+    def sorted_by_time(self) -> list[Event]:
+        return sorted(self.events, key=lambda e: (e.t, e.seq))
+
+
+class ActiveAlarms:
+    """Conditions that hold now, keyed by a stable string; ``version`` bumps on change."""
+
+    def __init__(self) -> None:
+        self.alarms: dict[str, Alarm] = {}
+        self.version = 0
+
+    def raise_alarm(self, alarm: Alarm) -> None:
+        self.alarms[alarm.key] = alarm
+        self.version += 1
+
+    def clear(self, key: str) -> Alarm | None:
+        alarm = self.alarms.pop(key, None)
+        if alarm is not None:
+            self.version += 1
+        return alarm
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.alarms
+
+    def ordered(self) -> list[Alarm]:
+        return sorted(self.alarms.values(), key=lambda a: (SEVERITY_RANK[a.severity], a.since))
+
+    def keys(self) -> Iterable[str]:
+        return self.alarms.keys()

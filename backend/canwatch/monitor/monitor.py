@@ -1,0 +1,635 @@
+"""The monitor: frames in, state and events out, judged only on frame timestamps.
+
+``process(frames)`` is the hot path: per frame a dict lookup and a few counter
+updates. Time-based judgments (a device silent too long, the heartbeat gone) are
+made two ways that give identical answers: when the late frame finally arrives
+(the gap is measured between two timestamps) and in ``advance(bus, now)`` for
+silences still going on. Both stamp the event at ``last frame + threshold``, so a
+replay at 1x, 10x or full speed yields the same events whatever the batch sizes.
+The end of a replayed log is not an outage: nothing advances a bus past its last
+frame except a later frame on that bus (or the live server's clock for a live bus).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from canwatch.decode.can_id import FrcId, decode_id, is_nonconforming
+from canwatch.decode.errors import decode_error_frame
+from canwatch.decode.heartbeat import HEARTBEAT_ID, Heartbeat, HeartbeatError, decode_heartbeat
+from canwatch.frame import Frame
+from canwatch.monitor.busload import BusLoadMeter, LoadWindow, frame_bits
+from canwatch.monitor.events import ActiveAlarms, Alarm, DeviceRef, EventLog, MatchContext, Severity
+from canwatch.monitor.match import BusMatch
+from canwatch.monitor.state import BusState, DeviceState, IdStats
+from canwatch.spec import SpecTables
+
+if TYPE_CHECKING:
+    from canwatch.monitor.roster import Roster
+
+HEARTBEAT_TIMEOUT = 0.100  # spec: no heartbeat for 100 ms -> robot program hung
+WATCHDOG_GRACE = 0.100  # enabled without watchdog for a frame or two is normal
+DUPLICATE_PERIOD = 0.015  # a single roboRIO sends every 20 ms
+MISSING_AFTER = 2.0  # roster devices must be heard within 2 s of traffic starting
+SCAN_INTERVAL = 0.010  # advance() scans a bus at most every 10 ms of log time
+THRESHOLD_REFRESH = 32  # recompute a device's offline threshold every N of its frames
+
+
+@dataclass(slots=True)
+class MonitorSettings:
+    offline_after: float = 0.5
+    bus_load_threshold: float = 0.80
+    nominal_bitrate: int = 1_000_000
+    data_bitrate: int | None = None
+    bitrates: dict[str, tuple[int, int | None]] = field(default_factory=dict)
+    max_ids_per_bus: int = 4096
+    max_devices: int = 4096
+    keep_heartbeat_samples: bool = True
+
+
+class Monitor:
+    """All live state of every bus; no I/O."""
+
+    def __init__(
+        self,
+        spec: SpecTables,
+        settings: MonitorSettings | None = None,
+        roster: Roster | None = None,
+    ) -> None:
+        self.spec = spec
+        self.settings = settings or MonitorSettings()
+        self.roster = roster
+        self.buses: dict[str, BusState] = {}
+        self.devices: dict[str, DeviceState] = {}
+        self.matches: dict[str, BusMatch] = {}
+        self.events = EventLog()
+        self.alarms = ActiveAlarms()
+        self.frames = 0
+        self.error_frames = 0
+        self.start: float | None = None
+        self.end: float | None = None
+        self.devices_dropped = 0
+        self._hb_layout = spec.heartbeat_layouts[0]
+        self._nonconforming_seen: set[tuple[str, int]] = set()
+        self._roster_checked: set[str] = set()
+        self._unexpected_seen: set[str] = set()
+        self._roster_buses = roster.buses() if roster else set()
+
+    # ------------------------------------------------------------------ hot path
+    def process(self, frames: Sequence[Frame]) -> None:
+        buses = self.buses
+        for frame in frames:
+            bus = buses.get(frame.bus)
+            if bus is None:
+                bus = self._new_bus(frame.bus)
+            t = frame.timestamp
+            if t < bus.now:
+                bus.backwards += 1
+            else:
+                bus.now = t
+            if bus.first_t is None:
+                bus.first_t = t
+            bus.frames += 1
+            nominal_bits, data_bits = frame_bits(frame)
+            closed = bus.load.add(t, nominal_bits, data_bits)
+            if closed:
+                self._windows_closed(bus, closed)
+            if frame.is_error:
+                self._error_frame(bus, frame)
+                continue
+            if bus.state == "bus_off":
+                # traffic again after bus-off: the controller recovered
+                self._bus_recovered(bus, t)
+            ids = bus.ids if frame.is_extended else bus.std_ids
+            stats = ids.get(frame.arbitration_id)
+            if stats is None:
+                stats = self._new_id(bus, frame, ids)
+                if stats is None:
+                    continue
+            stats.add(t, frame.data)
+            device = stats.device
+            if device is not None:
+                self._device_frame(device, t)
+                if frame.arbitration_id == HEARTBEAT_ID:
+                    self._heartbeat(bus, t, frame.data)
+            elif frame.is_extended and frame.arbitration_id >> 16 == 0:
+                self._broadcast(bus, frame)  # type 0, manufacturer 0
+        self.frames += len(frames)
+
+    def _device_frame(self, device: DeviceState, t: float) -> None:
+        last = device.last_seen
+        if last is None:
+            device.first_seen = t
+            device.online = True
+            self._device_first_heard(device, t)
+        else:
+            gap = t - last
+            if gap > device.threshold and device.judged:
+                if device.online:
+                    self._device_offline(device, last)
+                self._device_online(device, t, gap)
+            elif not device.online:
+                self._device_online(device, t, gap)
+        if last is None or t >= last:
+            device.last_seen = t
+        device.frames += 1
+        device.dirty = True
+        if device.frames % THRESHOLD_REFRESH == 0 or device.frames < THRESHOLD_REFRESH:
+            self._refresh_threshold(device)
+
+    # ------------------------------------------------------------------ creation
+    def _new_bus(self, name: str) -> BusState:
+        nominal, data = self.settings.bitrates.get(
+            name, (self.settings.nominal_bitrate, self.settings.data_bitrate)
+        )
+        bus = BusState(name=name, load=BusLoadMeter(nominal, data))
+        self.buses[name] = bus
+        return bus
+
+    def _new_id(self, bus: BusState, frame: Frame, ids: dict[int, IdStats]) -> IdStats | None:
+        if len(bus.ids) + len(bus.std_ids) >= self.settings.max_ids_per_bus:
+            bus.ids_dropped += 1
+            return None
+        arb = frame.arbitration_id
+        fields: FrcId | None = decode_id(arb) if frame.is_extended else None
+        device: DeviceState | None = None
+        if fields is not None:
+            if fields.device_type != 0:
+                device = self._device_for(bus.name, fields)
+                if device is None:
+                    bus.ids_dropped += 1
+                    return None
+            if is_nonconforming(fields, self.spec):
+                self._nonconforming(bus.name, frame, fields)
+        stats = IdStats(arb, frame.is_extended, fields, device, frame.timestamp)
+        stats.is_fd = frame.is_fd
+        ids[arb] = stats
+        if device is not None:
+            device.apis[fields.api_id if fields else 0] = stats
+        return stats
+
+    def _device_for(self, bus: str, f: FrcId) -> DeviceState | None:
+        key = f"{bus}/{f.device_type}/{f.manufacturer}/{f.device_number}"
+        device = self.devices.get(key)
+        if device is None:
+            if len(self.devices) >= self.settings.max_devices:
+                self.devices_dropped += 1
+                return None
+            device = DeviceState(
+                bus, f.device_type, f.manufacturer, f.device_number, self.settings.offline_after
+            )
+            self.devices[key] = device
+        return device
+
+    def _refresh_threshold(self, device: DeviceState) -> None:
+        periods = [p for s in device.apis.values() if (p := s.median_period()) is not None]
+        if periods:
+            device.judged = True
+            device.threshold = max(self.settings.offline_after, 3.0 * min(periods))
+
+    # ------------------------------------------------------------------ time
+    def advance(self, bus_name: str, now: float | None = None) -> None:
+        """Judge silences on ``bus_name`` up to log time ``now`` (default: its last frame)."""
+        bus = self.buses.get(bus_name)
+        if bus is None:
+            return
+        if now is None or now < bus.now:
+            now = bus.now
+        if now - bus.last_scan < SCAN_INTERVAL:
+            return
+        bus.last_scan = now
+        closed = bus.load.advance(now)
+        if closed:
+            self._windows_closed(bus, closed)
+        for device in self.devices.values():
+            if (
+                device.bus == bus_name
+                and device.online
+                and device.judged
+                and device.last_seen is not None
+                and now - device.last_seen > device.threshold
+            ):
+                self._device_offline(device, device.last_seen)
+        match = self.matches.get(bus_name)
+        if match is not None and not match.lost and now - match.latest_t > HEARTBEAT_TIMEOUT:
+            self._heartbeat_lost(match)
+        self._check_roster(bus, now)
+
+    def advance_all(self) -> None:
+        for name in self.buses:
+            self.advance(name)
+
+    # ------------------------------------------------------------------ context
+    def device_ref(self, device: DeviceState) -> DeviceRef:
+        entry = (
+            self.roster.lookup(
+                device.bus, device.device_type, device.manufacturer, device.device_number
+            )
+            if self.roster
+            else None
+        )
+        return DeviceRef(
+            device.bus,
+            device.device_type,
+            device.manufacturer,
+            device.device_number,
+            entry.name if entry else None,
+        )
+
+    def device_label(self, device: DeviceState | DeviceRef) -> str:
+        ref = device if isinstance(device, DeviceRef) else self.device_ref(device)
+        if ref.name:
+            return (
+                f"{ref.name} ({self.spec.manufacturer_name(ref.manufacturer)} {ref.device_number})"
+            )
+        return (
+            f"{self.spec.manufacturer_name(ref.manufacturer)} "
+            f"{self.spec.device_type_name(ref.device_type)} {ref.device_number}"
+        )
+
+    def match_context(self, bus: str, t: float | None = None) -> MatchContext | None:
+        """Match context on ``bus`` at log time ``t`` (default: the latest heartbeat)."""
+        match = self.matches.get(bus)
+        if match is None:
+            return None
+        hb = match.latest if t is None else match.at(t)
+        if hb is None:
+            return None
+        return MatchContext(
+            hb.mode,
+            hb.match_number,
+            hb.match_time,
+            hb.tournament_type,
+            self.spec.tournament_short.get(hb.tournament_type, ""),
+        )
+
+    def _emit(
+        self,
+        t: float,
+        bus: str,
+        kind: str,
+        severity: Severity,
+        message: str,
+        device: DeviceRef | None = None,
+        fold_key: str | None = None,
+        alarm_key: str | None = None,
+        extra: dict[str, Any] | None = None,
+        **fields: Any,
+    ) -> None:
+        if extra:
+            fields.update(extra)
+        match = self.match_context(bus, t)
+        text = f"{message}, {match.describe()}" if match else message
+        self.events.emit(t, bus, kind, severity, text, device, match, fold_key=fold_key, **fields)
+        if alarm_key is not None:
+            self.alarms.raise_alarm(Alarm(alarm_key, kind, severity, t, bus, text, device, match))
+
+    # ------------------------------------------------------------------ devices
+    def _device_first_heard(self, device: DeviceState, t: float) -> None:
+        missing_key = f"device_missing:{device.key}"
+        if missing_key in self.alarms:
+            self.alarms.clear(missing_key)
+            ref = self.device_ref(device)
+            self._emit(
+                t, device.bus, "device_found", "info", f"{self.device_label(ref)} heard", ref
+            )
+        if self.roster is not None and device.bus in self._roster_buses:
+            entry = self.roster.lookup(
+                device.bus, device.device_type, device.manufacturer, device.device_number
+            )
+            if entry is None and device.key not in self._unexpected_seen:
+                self._unexpected_seen.add(device.key)
+                ref = self.device_ref(device)
+                self._emit(
+                    t,
+                    device.bus,
+                    "device_unexpected",
+                    "warning",
+                    f"{self.device_label(ref)} is not in the roster",
+                    ref,
+                )
+
+    def _device_offline(self, device: DeviceState, last_seen: float) -> None:
+        device.online = False
+        device.dirty = True
+        ref = self.device_ref(device)
+        t = last_seen + device.threshold
+        self._emit(
+            t,
+            device.bus,
+            "device_offline",
+            "critical",
+            f"{self.device_label(ref)} offline (silent > {device.threshold * 1000:.0f} ms)",
+            ref,
+            alarm_key=f"device_offline:{device.key}",
+            threshold_ms=round(device.threshold * 1000.0, 1),
+            last_seen=last_seen,
+        )
+
+    def _device_online(self, device: DeviceState, t: float, gap: float) -> None:
+        device.online = True
+        device.dirty = True
+        device.outages += 1
+        device.longest_outage = max(device.longest_outage, gap)
+        self.alarms.clear(f"device_offline:{device.key}")
+        ref = self.device_ref(device)
+        self._emit(
+            t,
+            device.bus,
+            "device_online",
+            "info",
+            f"{self.device_label(ref)} back online after {gap * 1000:.0f} ms",
+            ref,
+            outage_ms=round(gap * 1000.0, 1),
+        )
+
+    def _check_roster(self, bus: BusState, now: float) -> None:
+        if (
+            self.roster is None
+            or bus.name in self._roster_checked
+            or bus.first_t is None
+            or now - bus.first_t < MISSING_AFTER
+        ):
+            return
+        self._roster_checked.add(bus.name)
+        t = bus.first_t + MISSING_AFTER
+        for entry in self.roster.entries:
+            if entry.bus != bus.name:
+                continue
+            key = f"{entry.bus}/{entry.device_type}/{entry.manufacturer}/{entry.device_number}"
+            device = self.devices.get(key)
+            if device is not None and device.first_seen is not None and device.first_seen <= t:
+                continue
+            ref = DeviceRef(
+                entry.bus, entry.device_type, entry.manufacturer, entry.device_number, entry.name
+            )
+            self._emit(
+                t,
+                bus.name,
+                "device_missing",
+                "warning",
+                f"{self.device_label(ref)} not heard within {MISSING_AFTER:.0f} s",
+                ref,
+                alarm_key=f"device_missing:{key}",
+            )
+
+    def _nonconforming(self, bus: str, frame: Frame, f: FrcId) -> None:
+        if (bus, frame.arbitration_id) in self._nonconforming_seen:
+            return
+        self._nonconforming_seen.add((bus, frame.arbitration_id))
+        why = []
+        if f.device_type in self.spec.device_type_reserved:
+            why.append(f"reserved device type {f.device_type}")
+        if f.manufacturer in self.spec.manufacturer_reserved:
+            why.append(f"reserved manufacturer {f.manufacturer}")
+        self._emit(
+            frame.timestamp,
+            bus,
+            "nonconforming_id",
+            "warning",
+            f"id 0x{frame.arbitration_id:08X}: {' and '.join(why)}",
+            None,
+            arbitration_id=frame.arbitration_id,
+        )
+
+    def _broadcast(self, bus: BusState, frame: Frame) -> None:
+        f = decode_id(frame.arbitration_id)
+        if f.api_class == 0:
+            name = self.spec.broadcast_name(f.api_index)
+            known = self.spec.broadcasts.get(f.api_index)
+            severity: Severity = "critical" if known and known.severity == "critical" else "info"
+        else:
+            name, severity = f"Reserved (class {f.api_class} index {f.api_index})", "info"
+        self._emit(
+            frame.timestamp,
+            bus.name,
+            "broadcast",
+            severity,
+            f"Broadcast {name} (id 0x{frame.arbitration_id:08X})",
+            fold_key=f"broadcast:{bus.name}:{frame.arbitration_id}",
+            broadcast=name,
+            api_index=f.api_index,
+            arbitration_id=frame.arbitration_id,
+        )
+
+    # ------------------------------------------------------------------ heartbeat
+    def _heartbeat(self, bus: BusState, t: float, data: bytes) -> None:
+        match = self.matches.get(bus.name)
+        if match is None:
+            match = self.matches[bus.name] = BusMatch(bus.name)
+        try:
+            hb = decode_heartbeat(data, self._hb_layout)
+        except HeartbeatError:
+            match.bad_frames += 1
+            return
+        prev = match.latest
+        if prev is not None:
+            gap = t - match.latest_t
+            if gap > HEARTBEAT_TIMEOUT and not match.lost:
+                self._heartbeat_lost(match)
+        match.frames += 1
+        match.latest = hb
+        match.latest_t = t
+        match.note(t, hb)
+        match.dirty = True
+        if match.lost:
+            match.lost = False
+            self.alarms.clear(f"heartbeat_lost:{bus.name}")
+            self._emit(t, bus.name, "heartbeat_restored", "info", "Heartbeat restored")
+        if prev is not None and prev.mode != hb.mode:
+            self._emit(
+                t,
+                bus.name,
+                "mode_change",
+                "info",
+                f"Robot {prev.mode} -> {hb.mode}",
+                extra={"from": prev.mode, "to": hb.mode},
+            )
+        self._watchdog(match, t, hb)
+        self._duplicate(bus, match, t, hb)
+        match.record_sample(t, hb, self.settings.keep_heartbeat_samples)
+
+    def _heartbeat_lost(self, match: BusMatch) -> None:
+        match.lost = True
+        match.dirty = True
+        t = match.latest_t + HEARTBEAT_TIMEOUT
+        self._emit(
+            t,
+            match.bus,
+            "heartbeat_lost",
+            "critical",
+            "Heartbeat lost: robot program hung or controller gone (no heartbeat for 100 ms)",
+            alarm_key=f"heartbeat_lost:{match.bus}",
+            last_heartbeat=match.latest_t,
+        )
+
+    def _watchdog(self, match: BusMatch, t: float, hb: Heartbeat) -> None:
+        key = f"watchdog_off_while_enabled:{match.bus}"
+        if hb.enabled and not hb.watchdog:
+            if match.watchdog_off_since is None:
+                match.watchdog_off_since = t
+            elif not match.watchdog_alarm and t - match.watchdog_off_since > WATCHDOG_GRACE:
+                match.watchdog_alarm = True
+                self._emit(
+                    match.watchdog_off_since + WATCHDOG_GRACE,
+                    match.bus,
+                    "watchdog_off_while_enabled",
+                    "warning",
+                    "Robot enabled but system watchdog off: actuators are disabled",
+                    alarm_key=key,
+                )
+        else:
+            match.watchdog_off_since = None
+            if match.watchdog_alarm:
+                match.watchdog_alarm = False
+                self.alarms.clear(key)
+
+    def _duplicate(self, bus: BusState, match: BusMatch, t: float, hb: Heartbeat) -> None:
+        recent = match.recent
+        identity = (
+            hb.enabled,
+            hb.autonomous,
+            hb.test,
+            hb.match_number,
+            hb.hour,
+            hb.minute,
+            hb.red_alliance,
+        )
+        if len(recent) >= 2:
+            a, b = recent[-2], recent[-1]
+            ida = (
+                a.enabled,
+                a.autonomous,
+                a.test,
+                a.match_number,
+                a.hour,
+                a.minute,
+                a.red_alliance,
+            )
+            idb = (
+                b.enabled,
+                b.autonomous,
+                b.test,
+                b.match_number,
+                b.hour,
+                b.minute,
+                b.red_alliance,
+            )
+            if identity == ida and identity != idb:
+                match.flips += 1
+            elif identity == idb:
+                match.flips = max(0, match.flips - 1)
+        recent.append(hb)
+        if len(recent) > 4:
+            del recent[0]
+        stats = bus.ids.get(HEARTBEAT_ID)
+        period = stats.median_period() if stats is not None and stats.frames >= 10 else None
+        too_fast = period is not None and period < DUPLICATE_PERIOD
+        key = f"heartbeat_duplicate:{bus.name}"
+        if not match.duplicate and (too_fast or match.flips >= 3):
+            match.duplicate = True
+            why = (
+                f"median period {period * 1000:.1f} ms"
+                if too_fast and period is not None
+                else "two interleaved match states"
+            )
+            self._emit(
+                t,
+                bus.name,
+                "heartbeat_duplicate",
+                "critical",
+                f"Two heartbeat sources on one bus ({why}): expect motor stutter",
+                alarm_key=key,
+            )
+        elif match.duplicate and not too_fast and match.flips == 0:
+            match.duplicate = False
+            self.alarms.clear(key)
+
+    # ------------------------------------------------------------------ bus health
+    def _error_frame(self, bus: BusState, frame: Frame) -> None:
+        bus.error_frames += 1
+        self.error_frames += 1
+        bus.dirty = True
+        info = decode_error_frame(frame.arbitration_id, frame.data)
+        if info.is_bus_off:
+            bus.errors["bus_off"] += 1
+        elif "bus_error" in info.classes:
+            bus.errors["bus_error"] += 1
+        elif "controller" in info.classes:
+            bus.errors["controller"] += 1
+        else:
+            bus.errors["other"] += 1
+        detail = info.describe()
+        if info.is_bus_off:
+            if bus.state != "bus_off":
+                bus.state = "bus_off"
+                self._emit(
+                    frame.timestamp,
+                    bus.name,
+                    "bus_off",
+                    "critical",
+                    f"Bus off on {bus.name}: the CAN controller stopped ({detail})",
+                    fold_key=f"bus_off:{bus.name}",
+                    alarm_key=f"bus_off:{bus.name}",
+                    error_class=list(info.classes),
+                )
+            return
+        if "restarted" in info.classes and bus.state == "bus_off":
+            self._bus_recovered(bus, frame.timestamp)
+        elif info.controller and bus.state == "ok":
+            bus.state = "warning"
+        self._emit(
+            frame.timestamp,
+            bus.name,
+            "bus_error",
+            "warning",
+            f"CAN error on {bus.name}: {detail}",
+            fold_key=f"bus_error:{bus.name}:{frame.arbitration_id}:{frame.data.hex()}",
+            error_class=list(info.classes),
+            controller=list(info.controller),
+        )
+
+    def _bus_recovered(self, bus: BusState, t: float) -> None:
+        bus.state = "ok"
+        bus.dirty = True
+        if self.alarms.clear(f"bus_off:{bus.name}") is not None:
+            self._emit(t, bus.name, "bus_recovered", "info", f"{bus.name} recovered from bus off")
+
+    def _windows_closed(self, bus: BusState, windows: list[LoadWindow]) -> None:
+        bus.dirty = True
+        threshold = self.settings.bus_load_threshold
+        key = f"bus_load_high:{bus.name}"
+        for w in windows:
+            high = w.utilization > threshold
+            if high and key not in self.alarms:
+                self._emit(
+                    w.start + 1.0,
+                    bus.name,
+                    "bus_load_high",
+                    "warning",
+                    f"{bus.name} bus load {w.utilization * 100:.0f} % over {threshold * 100:.0f} %"
+                    " for a full second",
+                    alarm_key=key,
+                    utilization=round(w.utilization, 4),
+                )
+            elif not high and key in self.alarms:
+                self.alarms.clear(key)
+                self._emit(
+                    w.start + 1.0,
+                    bus.name,
+                    "bus_load_normal",
+                    "info",
+                    f"{bus.name} bus load back to {w.utilization * 100:.0f} %",
+                    utilization=round(w.utilization, 4),
+                )
+        # device rates follow the bus's 1 s windows (log time)
+        # the frame that closed the windows belongs to the next one; with several
+        # windows closed at once only the first had frames
+        for device in self.devices.values():
+            if device.bus == bus.name:
+                counted = device.frames - device.frames_at_window
+                device.frames_per_s = float(counted if len(windows) == 1 else 0)
+                device.frames_at_window = device.frames
+                device.dirty = True

@@ -1,0 +1,148 @@
+"""Plain-data views of monitor state: the analyze report and the API's objects."""
+
+from __future__ import annotations
+
+import statistics
+from typing import Any
+
+from canwatch.monitor.match import sample_dict
+from canwatch.monitor.monitor import Monitor
+from canwatch.monitor.state import DeviceState, IdStats
+
+
+def _ms(seconds: float | None) -> float | None:
+    return None if seconds is None else round(seconds * 1000.0, 3)
+
+
+def api_dict(stats: IdStats, live: bool) -> dict[str, Any]:
+    period = stats.median_period()
+    f = stats.fields
+    out: dict[str, Any] = {
+        "api_id": f.api_id if f else 0,
+        "api_class": f.api_class if f else 0,
+        "api_index": f.api_index if f else 0,
+        "frames": stats.frames,
+        "period_ms": _ms(period),
+    }
+    if live:
+        out["rate_hz"] = round(1.0 / period, 3) if period else None
+        out["last_data"] = stats.last_data.hex()
+        out["last_t"] = stats.last_t
+        out["arbitration_id"] = stats.arbitration_id
+    return out
+
+
+def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> dict[str, Any]:
+    spec = monitor.spec
+    ref = monitor.device_ref(device)
+    entry = (
+        monitor.roster.lookup(
+            device.bus, device.device_type, device.manufacturer, device.device_number
+        )
+        if monitor.roster
+        else None
+    )
+    out: dict[str, Any] = {
+        "key": device.key,
+        "bus": device.bus,
+        "device_type": device.device_type,
+        "device_type_name": spec.device_type_name(device.device_type),
+        "manufacturer": device.manufacturer,
+        "manufacturer_name": spec.manufacturer_name(device.manufacturer),
+        "device_number": device.device_number,
+        "name": ref.name,
+        "model": entry.model if entry else None,
+        "frames": device.frames,
+        "first_seen": device.first_seen,
+        "last_seen": device.last_seen,
+        "outages": device.outages,
+        "longest_outage_ms": _ms(device.longest_outage) if device.outages else None,
+        "apis": [api_dict(s, live) for _, s in sorted(device.apis.items())],
+    }
+    if live:
+        out["status"] = "online" if device.online else "offline"
+        out["frames_per_s"] = device.frames_per_s
+    return out
+
+
+def missing_devices(monitor: Monitor) -> list[dict[str, Any]]:
+    """Roster devices never heard, in the same shape as heard ones."""
+    if monitor.roster is None:
+        return []
+    spec = monitor.spec
+    out = []
+    for e in monitor.roster.entries:
+        key = f"{e.bus}/{e.device_type}/{e.manufacturer}/{e.device_number}"
+        if key in monitor.devices:
+            continue
+        out.append(
+            {
+                "key": key,
+                "bus": e.bus,
+                "device_type": e.device_type,
+                "device_type_name": spec.device_type_name(e.device_type),
+                "manufacturer": e.manufacturer,
+                "manufacturer_name": spec.manufacturer_name(e.manufacturer),
+                "device_number": e.device_number,
+                "name": e.name,
+                "model": e.model,
+                "frames": 0,
+                "first_seen": None,
+                "last_seen": None,
+                "outages": 0,
+                "longest_outage_ms": None,
+                "apis": [],
+                "status": "missing",
+                "frames_per_s": 0.0,
+            }
+        )
+    return out
+
+
+def heartbeat_period(monitor: Monitor) -> float | None:
+    intervals: list[float] = []
+    for bus in monitor.buses.values():
+        stats = bus.ids.get(0x01011840)
+        if stats is not None:
+            intervals.extend(stats.intervals)
+    return statistics.median(intervals) if intervals else None
+
+
+def analyze_report(monitor: Monitor, bad_lines: int = 0) -> dict[str, Any]:
+    devices = sorted(
+        monitor.devices.values(),
+        key=lambda d: (d.bus, d.device_type, d.manufacturer, d.device_number),
+    )
+    samples: list[dict[str, Any]] = []
+    for name in sorted(monitor.matches):
+        match = monitor.matches[name]
+        samples.extend(sample_dict(t, name, hb) for t, hb in match.final_samples())
+    samples.sort(key=lambda s: (s["t"], s["bus"]))
+    starts = [b.first_t for b in monitor.buses.values() if b.first_t is not None]
+    ends = [b.now for b in monitor.buses.values() if b.first_t is not None]
+    return {
+        "frames": monitor.frames,
+        "error_frames": monitor.error_frames,
+        "bad_lines": bad_lines,
+        "start": min(starts) if starts else None,
+        "end": max(ends) if ends else None,
+        "buses": [
+            {
+                "name": b.name,
+                "frames": b.frames,
+                "error_frames": b.error_frames,
+                "utilization_peak": round(b.load.peak, 4),
+                "errors": dict(b.errors),
+                "ids_dropped": b.ids_dropped,
+            }
+            for b in sorted(monitor.buses.values(), key=lambda b: b.name)
+        ],
+        "devices": [device_dict(monitor, d) for d in devices],
+        "heartbeat": {
+            "frames": sum(m.frames for m in monitor.matches.values()),
+            "period_ms": _ms(heartbeat_period(monitor)),
+            "samples": samples,
+        },
+        "events": [e.to_dict() for e in monitor.events.sorted_by_time()],
+        "alarms_active_at_end": [a.to_dict() for a in monitor.alarms.ordered()],
+    }

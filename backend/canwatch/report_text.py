@@ -1,0 +1,126 @@
+"""``canwatch analyze --format text``: the analyze report as aligned tables for people."""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from typing import Any
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]:
+    cells = [[str(h) for h in headers]] + [["" if c is None else str(c) for c in r] for r in rows]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
+    lines = []
+    for n, row in enumerate(cells):
+        lines.append(
+            "  ".join(
+                c.rjust(w) if _numeric(c) and n else c.ljust(w)
+                for c, w in zip(row, widths, strict=True)
+            ).rstrip()
+        )
+        if n == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return lines
+
+
+def _numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _clock(t: float | None) -> str:
+    if t is None:
+        return "-"
+    if t > 946_684_800:
+        return dt.datetime.fromtimestamp(t, dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] + "Z"
+    return f"{t:.3f} s"
+
+
+def render_text(report: dict[str, Any]) -> str:
+    out: list[str] = []
+    span = (report["end"] - report["start"]) if report["start"] is not None else 0.0
+    out.append(
+        f"{report['frames']} frames ({report['error_frames']} error frames, "
+        f"{report['bad_lines']} bad lines) over {span:.3f} s, "
+        f"{_clock(report['start'])} .. {_clock(report['end'])}"
+    )
+    out.append("")
+    out.append("Buses")
+    out += _table(
+        ["bus", "frames", "error frames", "peak load %", "bus off"],
+        [
+            [
+                b["name"],
+                b["frames"],
+                b["error_frames"],
+                f"{b['utilization_peak'] * 100:.1f}",
+                b["errors"]["bus_off"],
+            ]
+            for b in report["buses"]
+        ],
+    )
+    out.append("")
+    out.append(f"Devices ({len(report['devices'])})")
+    rows = []
+    for d in report["devices"]:
+        periods = [a["period_ms"] for a in d["apis"] if a["period_ms"] is not None]
+        rows.append(
+            [
+                d["bus"],
+                d.get("name") or "",
+                d["manufacturer_name"],
+                d["device_type_name"],
+                d["device_number"],
+                d["frames"],
+                len(d["apis"]),
+                f"{min(periods):.1f}" if periods else "-",
+                d.get("outages", 0),
+                f"{d['longest_outage_ms']:.0f}" if d.get("longest_outage_ms") else "-",
+            ]
+        )
+    out += _table(
+        [
+            "bus",
+            "name",
+            "manufacturer",
+            "type",
+            "number",
+            "frames",
+            "apis",
+            "fastest ms",
+            "outages",
+            "longest ms",
+        ],
+        rows,
+    )
+    hb = report["heartbeat"]
+    out.append("")
+    period = f"{hb['period_ms']:.1f} ms" if hb["period_ms"] is not None else "-"
+    out.append(
+        f"Heartbeat: {hb['frames']} frames, median period {period}, {len(hb['samples'])} samples"
+    )
+    modes: list[tuple[float, str, int, str]] = []
+    for s in hb["samples"]:
+        if not modes or modes[-1][1] != s["mode"]:
+            modes.append((s["t"], s["mode"], s["match_number"], s["bus"]))
+    for t, mode, number, bus in modes[:40]:
+        out.append(f"  {_clock(t)}  {bus}  {mode}  match {number}")
+    events = report["events"]
+    out.append("")
+    out.append(f"Events ({len(events)})")
+    for e in events[:500]:
+        count = f" x{e['count']}" if e.get("count", 1) > 1 else ""
+        out.append(
+            f"  {_clock(e['t'])}  {e['severity']:<8}  {e['bus']:<8}  {e['kind']:<26}  {e['message']}{count}"
+        )
+    if len(events) > 500:
+        out.append(f"  ... {len(events) - 500} more (use --format json)")
+    active = report.get("alarms_active_at_end", [])
+    out.append("")
+    out.append(f"Alarms active at end ({len(active)})")
+    for a in active:
+        out.append(f"  {a['severity']:<8}  {a['bus']:<8}  {a['message']}")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,165 @@
+"""`canwatch analyze` end to end on logs written here, checked against our own counts."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from canwatch.cli import main
+from tests.scenario import HEARTBEAT, frc_id, heartbeat_payload
+
+CANWATCH = [sys.executable, "-m", "canwatch.cli"]
+
+
+def write_log(path: Path) -> dict[str, object]:
+    """A 3 s log on two buses with a mode change, two devices, junk lines, error frames.
+
+    Returns the numbers the report must show, counted while writing."""
+    lines: list[str] = []
+    spark = frc_id(2, 5, 0x2E0, 12)
+    pdh = frc_id(8, 5, 0x064, 1)
+    hb_payloads: list[bytes] = []
+    for n in range(150):  # heartbeat every 20 ms on can_s0, disabled -> auto at 1.0 s
+        t = 1000.0 + n * 0.020
+        data = heartbeat_payload(
+            enabled=t >= 1001.0, autonomous=t >= 1001.0, match_time=15 if t >= 1001.0 else 255
+        )
+        hb_payloads.append(data)
+        lines.append(f"({t:.6f}) can_s0 {HEARTBEAT:08X}#{data.hex().upper()}")
+    for n in range(300):  # SPARK status 0 every 10 ms
+        lines.append(f"({1000.0 + n * 0.010:.6f}) can_s0 {spark:08X}#0102030405060708")
+    for n in range(60):  # PDH on the second bus every 50 ms
+        lines.append(f"({1000.005 + n * 0.050:.6f}) can_s1 {pdh:08X}#00112233")
+    lines.append("(1001.500000) can_s1 20000080#0000000000000000")  # bus error class
+    lines.append("(1001.600000) can_s1 20000040#0000000000000000")  # bus-off class
+    lines.append("(1002.000000) can_s1 123#DEAD")  # standard 11-bit id
+    lines.sort(key=lambda line: float(line[1 : line.index(")")]))
+    junk = ["garbage line", "(1001.0) can_s0 XYZ#00", "(1001.1) can_s0 123#0"]
+    # junk goes in at known line numbers (1-based): after lines 10, 20, 30
+    for k, bad in enumerate(junk):
+        lines.insert(10 * (k + 1) + k, bad)
+    path.write_text("\n".join(lines) + "\n")
+    changes = 1 + sum(1 for a, b in itertools.pairwise(hb_payloads) if a != b)
+    return {
+        "frames": 150 + 300 + 60 + 3,
+        "error_frames": 2,
+        "bad_lines": 3,
+        "bad_line_numbers": [11, 22, 33],
+        "samples": changes + 1,  # every change, plus the last heartbeat
+    }
+
+
+def run_json(path: Path, *extra: str) -> tuple[dict[str, object], str]:
+    proc = subprocess.run(
+        [*CANWATCH, "analyze", str(path), "--format", "json", *extra],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    return json.loads(proc.stdout), proc.stderr
+
+
+def test_analyze_json_report(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    expected = write_log(log)
+    report, stderr = run_json(log)
+    assert report["frames"] == expected["frames"]
+    assert report["error_frames"] == expected["error_frames"]
+    assert report["bad_lines"] == expected["bad_lines"]
+    for line_no in expected["bad_line_numbers"]:  # type: ignore[attr-defined]
+        assert f"robot.log:{line_no}:" in stderr
+    assert report["start"] == pytest.approx(1000.0) and report["end"] == pytest.approx(1002.99)
+    buses = {b["name"]: b for b in report["buses"]}  # type: ignore[attr-defined]
+    assert buses["can_s0"]["frames"] == 450 and buses["can_s1"]["frames"] == 63
+    assert buses["can_s1"]["error_frames"] == 2
+    devices = {
+        (d["bus"], d["device_type"], d["manufacturer"], d["device_number"]): d
+        for d in report["devices"]
+    }  # type: ignore[attr-defined]
+    assert set(devices) == {("can_s0", 1, 1, 0), ("can_s0", 2, 5, 12), ("can_s1", 8, 5, 1)}
+    spark = devices[("can_s0", 2, 5, 12)]
+    assert spark["frames"] == 300 and spark["manufacturer_name"] == "REV Robotics"
+    assert spark["device_type_name"] == "Motor Controller"
+    assert spark["first_seen"] == pytest.approx(1000.0) and spark["last_seen"] == pytest.approx(
+        1002.99
+    )
+    (api,) = spark["apis"]
+    assert (api["api_id"], api["api_class"], api["api_index"], api["frames"]) == (0x2E0, 46, 0, 300)
+    assert api["period_ms"] == pytest.approx(10.0, abs=1e-3)
+    pdh = devices[("can_s1", 8, 5, 1)]
+    assert pdh["apis"][0]["period_ms"] == pytest.approx(50.0, abs=1e-3)
+    hb = report["heartbeat"]
+    assert hb["frames"] == 150 and hb["period_ms"] == pytest.approx(20.0, abs=1e-3)  # type: ignore[index]
+    samples = hb["samples"]  # type: ignore[index]
+    assert len(samples) == expected["samples"]
+    first_auto = next(s for s in samples if s["mode"] == "autonomous")
+    assert first_auto["t"] == pytest.approx(1001.0) and first_auto["match_number"] == 42
+    assert first_auto["tournament_type"] == 2 and first_auto["red_alliance"] is True
+    assert (first_auto["year"], first_auto["month"], first_auto["day"]) == (62, 2, 14)
+    assert samples[0]["mode"] == "disabled" and samples[-1]["t"] == pytest.approx(1002.98)
+    kinds = [e["kind"] for e in report["events"]]  # type: ignore[attr-defined]
+    assert kinds.count("mode_change") == 1 and "bus_error" in kinds and "bus_off" in kinds
+    assert [e["t"] for e in report["events"]] == sorted(e["t"] for e in report["events"])  # type: ignore[attr-defined]
+
+
+def test_analyze_text_report(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    write_log(log)
+    proc = subprocess.run(
+        [*CANWATCH, "analyze", str(log), "--format", "text"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    assert "513 frames" in proc.stdout
+    assert "REV Robotics" in proc.stdout and "Motor Controller" in proc.stdout
+    assert "mode_change" in proc.stdout
+
+
+def test_unreadable_file_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["analyze", str(tmp_path / "missing.log")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("canwatch: error:") and "missing.log" in err[0]
+    (tmp_path / "x.weird").write_text("hello")
+    assert main(["analyze", str(tmp_path / "x.weird")]) == 2
+
+
+def test_bad_options_exit_2(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [*CANWATCH, "analyze", "x.log", "--offline-after", "-1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "must be > 0" in proc.stderr
+
+
+def test_demo_log_analyzes(tmp_path: Path) -> None:
+    log = tmp_path / "demo.log"
+    assert main(["demo", "--write", str(log), "--duration", "30"]) == 0
+    report, _ = run_json(log)
+    frames_in_file = sum(1 for line in log.read_text().splitlines() if line.strip())
+    assert report["frames"] == frames_in_file and report["bad_lines"] == 0
+    buses = {b["name"] for b in report["buses"]}  # type: ignore[attr-defined]
+    assert {"can_s0", "can_s1"} <= buses
+    period = report["heartbeat"]["period_ms"]  # type: ignore[index]
+    assert period == pytest.approx(20.0, abs=0.5)
+    modes = [s["mode"] for s in report["heartbeat"]["samples"]]  # type: ignore[index]
+    assert "autonomous" in modes
+    spark_periods = [
+        a["period_ms"]
+        for d in report["devices"]
+        for a in d["apis"]  # type: ignore[attr-defined]
+        if d["manufacturer"] == 5 and d["device_type"] == 2 and a["api_id"] == 0x2E0
+    ]
+    assert spark_periods and statistics.median(spark_periods) == pytest.approx(10.0, abs=0.5)
