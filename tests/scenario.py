@@ -50,7 +50,7 @@ def periodic(
 ) -> list[Frame]:
     """Frames every ``period`` from ``start`` while t < ``stop`` (integer steps, no drift)."""
     n = 0
-    out = []
+    out: list[Frame] = []
     while True:
         t = round(start + n * period, 9)
         if t >= stop - 1e-12:

@@ -86,16 +86,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--duration", type=_positive, default=180.0, metavar="S")
     demo.add_argument("--seed", type=int, default=1)
+    _add_serve_parser(sub)
     return parser
 
 
 def _monitor(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from canwatch.monitor.monitor import Monitor, MonitorSettings
-    from canwatch.monitor.roster import RosterError, load_roster
     from canwatch.spec import load_spec
 
     roster = None
     if args.roster is not None:
+        from canwatch.monitor.roster import RosterError, load_roster
+
         try:
             roster = load_roster(args.roster)
         except RosterError as exc:
@@ -153,10 +155,100 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"speed must be 0 (as fast as possible) .. 1000: {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port out of range (0..65535): {text!r}")
+    return value
+
+
+def _add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    # Every default is None (not shown as a value) so CANWATCH_* environment variables
+    # apply unless the flag is given: Settings holds the real defaults.
+    serve = sub.add_parser(
+        "serve",
+        help="serve the live dashboard (REST + WebSocket); the demo robot without a source",
+        argument_default=None,
+    )
+    src = serve.add_argument_group("sources (several may be combined)")
+    src.add_argument(
+        "--bus", dest="buses", action="append", metavar="IFACE:CHANNEL",
+        help="live bus, e.g. socketcan:can0, slcan:/dev/ttyACM0@1000000 (repeatable)",
+    )  # fmt: skip
+    src.add_argument("--replay", type=Path, metavar="LOG", help="replay a log as if live")
+    src.add_argument("--speed", type=_speed, help="replay speed, 1 = real time, 0 = max")
+    src.add_argument("--loop", action="store_true", default=None, help="restart the replay")
+    src.add_argument("--demo", action="store_true", default=None, help="the simulated robot")
+    src.add_argument("--default-bus", help="bus name for logs without one (default can0)")
+    mon = serve.add_argument_group("monitoring")
+    mon.add_argument("--roster", type=Path, help="TOML file of the devices the robot should have")
+    mon.add_argument("--offline-after", type=_positive, metavar="S", help="default 0.5")
+    mon.add_argument("--bitrate", type=_bitrate, help="nominal bit rate (default 1000000)")
+    mon.add_argument("--data-bitrate", type=_bitrate, help="CAN FD data bit rate")
+    mon.add_argument("--load-threshold", type=_positive, metavar="PERCENT", help="default 80")
+    net = serve.add_argument_group("server")
+    net.add_argument("--host", help="bind address (default 127.0.0.1, this machine only)")
+    net.add_argument("--port", type=_port, help="default 8080; 0 picks a free port")
+    net.add_argument("--token", help="Bearer token for recordings (made up if not loopback)")
+    net.add_argument(
+        "--allow-origin", dest="allowed_origins", action="append", metavar="ORIGIN",
+        help="extra browser origin allowed, e.g. http://localhost:5173 (repeatable)",
+    )  # fmt: skip
+    net.add_argument("--delta-hz", type=_positive, metavar="HZ", help="live updates/s (10)")
+    rec = serve.add_argument_group("recording")
+    rec.add_argument("--record", type=Path, metavar="DIR", help="record every bus from the start")
+    rec.add_argument("--record-dir", type=Path, metavar="DIR", help="where recordings go")
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from canwatch.api.app import create_app
+    from canwatch.api.server import run_server
+    from canwatch.config import DEMO_SOURCE_NOTE, Settings
+    from canwatch.live import SourceConfigError
+
+    names = (
+        "buses", "replay", "speed", "loop", "demo", "default_bus", "roster", "offline_after",
+        "bitrate", "data_bitrate", "load_threshold", "host", "port", "token",
+        "allowed_origins", "delta_hz", "record_dir",
+    )  # fmt: skip
+    overrides = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    if args.record is not None:
+        overrides["record_dir"] = args.record
+        overrides["record"] = True
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        raise UsageError(f"bad setting {where}: {err['msg']}") from None
+    if not settings.has_source:
+        print(f"canwatch: {DEMO_SOURCE_NOTE}", file=sys.stderr, flush=True)
+    try:
+        app = create_app(settings)
+    except SourceConfigError as exc:
+        raise UsageError(str(exc)) from None
+    return run_server(app, settings)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"analyze": cmd_analyze, "demo": cmd_demo}
+    commands = {"analyze": cmd_analyze, "demo": cmd_demo, "serve": cmd_serve}
     try:
         return commands[args.command](args)
     except UsageError as exc:

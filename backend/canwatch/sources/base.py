@@ -9,6 +9,7 @@ per-call overhead is paid once per wake-up rather than once per frame.
 
 from __future__ import annotations
 
+import asyncio
 import time
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -83,12 +84,17 @@ class FrameSource(ABC):
                     self.stats.frames += len(batch)
                     self.stats.batches += 1
                     sink(batch)
+        except asyncio.CancelledError:  # shut down by us: stopped, not failed
+            self.close()
+            self.set_status(SourceStatus.STOPPED)
+            raise
         except Exception as exc:  # a failing source must not take the process down
             self.set_status(SourceStatus.ERROR, f"{type(exc).__name__}: {exc}")
-            raise
-        finally:
             self.close()
-        self.set_status(SourceStatus.STOPPED)
+            raise
+        self.close()
+        if self.status is not SourceStatus.ERROR:
+            self.set_status(SourceStatus.STOPPED)
 
     def close(self) -> None:  # noqa: B027 - optional hook: most sources hold nothing
         """Release the bus or file; safe to call twice."""

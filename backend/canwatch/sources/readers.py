@@ -1,0 +1,712 @@
+"""Synchronous CAN log readers, chosen by file suffix, that never raise mid-file.
+
+Why not just ``can.LogReader``: its candump reader (a) marks a line as an error frame
+only when the bus-error class bit 0x80 is set, so controller (0x04) and bus-off (0x40)
+error frames come back as ordinary frames with ids that look like FRC broadcasts, (b)
+dies on the first bad line, and (c) is the slowest part of ``canwatch analyze`` on a
+million-frame log. So ``.log`` (candump ``-L``) gets its own forgiving, fast parser:
+bad lines are counted with their line number and skipped. The other formats
+(``.asc``, ``.blf``, ``.trc``, ``.csv``, ``.db``) go through python-can's readers,
+wrapped so a file that breaks mid-way (robot lost power while logging, a corrupt
+block) keeps every frame read before the damage and records why it stopped.
+
+Every format except ``.db`` may also be gzip-compressed (``robot.log.gz``); SQLite
+needs a real file to open.
+
+Bus names: candump lines carry the interface name, which is used as is. ASC, BLF and
+TRC only keep a channel *number*; channel n (0-based, as python-can's readers return
+it) becomes ``can{n}``, the SocketCAN naming python-can's own candump writer uses for
+integer channels, so a can0/can1 log converted to BLF and back keeps its bus names.
+Formats without a channel (CSV, SQLite) use ``default_bus``.
+"""
+
+from __future__ import annotations
+
+import binascii
+import gzip
+import io
+import logging
+import os
+import sqlite3
+import stat
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO, Final, TextIO, cast
+
+import can
+from can.io.generic import MessageReader
+
+from canwatch.frame import CAN_EFF_MASK, CAN_ERR_FLAG, CAN_SFF_MASK, Frame
+
+logger = logging.getLogger(__name__)
+
+#: Suffixes :func:`open_log` accepts (each also with ``.gz`` appended, except ``.db``).
+SUPPORTED_SUFFIXES: Final = (".log", ".asc", ".blf", ".trc", ".csv", ".db")
+GZIP_SUFFIX: Final = ".gz"
+
+#: How many bad lines keep their line number and reason (the count is always exact).
+MAX_BAD_LINE_SAMPLES: Final = 20
+
+#: A candump line is under 200 bytes even for a 64-byte CAN FD frame; anything longer
+#: than this is junk and is skipped without holding it in memory.
+MAX_LINE_BYTES: Final = 4096
+
+_CHUNK_BYTES: Final = 1 << 20
+_GZIP_MAGIC: Final = b"\x1f\x8b"
+_SQLITE_MAGIC: Final = b"SQLite format 3\x00"
+_BLF_MAGIC: Final = b"LOGG"
+
+# Caches keyed by the raw token: a robot has a few hundred distinct ids and a handful
+# of buses, so validating each distinct token once and looking it up afterwards is the
+# main reason this parser is fast. Capped so a file of junk cannot grow them forever.
+_MAX_CACHED_TOKENS: Final = 8192
+
+_CANFD_BRS: Final = 0x01
+_CANFD_ESI: Final = 0x02
+_CANFD_FDF: Final = 0x04  # newer kernels set it on every FD frame; carries no information
+_CANFD_FLAGS: Final = _CANFD_BRS | _CANFD_ESI | _CANFD_FDF
+_CANFD_LENGTHS: Final = frozenset((0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64))
+# FD flags digit -> bitrate switch, for the fast path (ESI is not kept in a Frame).
+_FD_FAST_FLAGS: Final = {
+    f"{flags:X}".encode(): bool(flags & _CANFD_BRS) for flags in range(_CANFD_FLAGS + 1)
+}
+_HEX_DIGITS: Final = b"0123456789abcdefABCDEF"
+_DIRECTIONS: Final = frozenset((b"R", b"T", b"r", b"t"))  # python-can's writer appends one
+
+# Stands in for a line longer than MAX_LINE_BYTES; compared by identity, so it must not
+# be one of CPython's shared empty/one-byte bytes objects.
+_LONG_LINE: Final = bytes(bytearray(b"\x00long line\x00"))
+
+
+class LogOpenError(Exception):
+    """A log file could not be opened; the message is one line, fit for the CLI."""
+
+
+@dataclass
+class LogReadStats:
+    """What reading one log found besides frames.
+
+    ``truncated`` means the file ended in damage (cut short, corrupt block, I/O error):
+    every frame before it was delivered and ``error`` says what stopped the reader.
+    While a candump log is being read, ``frames`` advances a block (1 MB) at a time;
+    it is exact once iteration ends.
+    """
+
+    frames: int = 0
+    bad_lines: int = 0
+    bad_line_samples: list[tuple[int, str]] = field(default_factory=list)
+    truncated: bool = False
+    error: str | None = None
+
+    def add_bad_line(self, line_number: int, reason: str) -> None:
+        self.bad_lines += 1
+        if len(self.bad_line_samples) < MAX_BAD_LINE_SAMPLES:
+            self.bad_line_samples.append((line_number, reason))
+
+    def mark_truncated(self, reason: str) -> None:
+        self.truncated = True
+        self.error = reason
+
+
+class LogReader(ABC):
+    """One pass over one log file: iterate it once for :class:`Frame` objects.
+
+    The file is opened by :func:`open_log` (so open errors surface there) and closed
+    when iteration ends or :meth:`close` is called. Iteration never raises because of
+    file content; damage ends it early and is recorded in :attr:`stats`.
+    """
+
+    def __init__(self, path: Path, default_bus: str) -> None:
+        self.path = path
+        self.default_bus = default_bus
+        self.stats = LogReadStats()
+        self._started = False
+
+    def __iter__(self) -> Iterator[Frame]:
+        if self._started:
+            raise RuntimeError(f"{self.path.name} was already read; open it again")
+        self._started = True
+        return self._frames()
+
+    @abstractmethod
+    def _frames(self) -> Iterator[Frame]:
+        """Yield frames; record damage in ``self.stats`` instead of raising."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Release the file; safe to call twice."""
+
+    def __enter__(self) -> LogReader:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def open_log(path: str | os.PathLike[str], default_bus: str = "can0") -> LogReader:
+    """Open a CAN log for reading, choosing the reader by suffix.
+
+    Raises :class:`LogOpenError` if the file is missing, unreadable, not a regular
+    file, of an unknown format, or not what its suffix claims.
+    """
+    log_path = Path(path)
+    suffix, gzipped = _log_format(log_path)
+    try:
+        st = log_path.stat()
+    except FileNotFoundError:
+        raise LogOpenError(f"{log_path}: no such file") from None
+    except PermissionError:
+        raise LogOpenError(f"{log_path}: permission denied") from None
+    except OSError as exc:
+        raise LogOpenError(f"{log_path}: cannot open ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise LogOpenError(f"{log_path}: not a regular file")
+    try:
+        if suffix == ".log":
+            return CandumpLogReader(log_path, default_bus, gzipped=gzipped)
+        return PythonCanLogReader(log_path, default_bus, suffix=suffix, gzipped=gzipped)
+    except LogOpenError:
+        raise
+    except PermissionError:
+        raise LogOpenError(f"{log_path}: permission denied") from None
+    except OSError as exc:
+        raise LogOpenError(f"{log_path}: cannot open ({exc.strerror or exc})") from None
+
+
+def _log_format(path: Path) -> tuple[str, bool]:
+    """(format suffix, gzipped) from the file name; LogOpenError if unsupported."""
+    suffixes = [s.lower() for s in path.suffixes]
+    supported = ", ".join(SUPPORTED_SUFFIXES)
+    gzipped = bool(suffixes) and suffixes[-1] == GZIP_SUFFIX
+    if gzipped:
+        suffixes.pop()
+    suffix = suffixes[-1] if suffixes else ""
+    if suffix not in SUPPORTED_SUFFIXES:
+        shown = "".join(path.suffixes) or "(none)"
+        raise LogOpenError(
+            f"{path}: unknown log format {shown!r}; supported: {supported} "
+            f"(each also as {GZIP_SUFFIX}, except .db)"
+        )
+    if gzipped and suffix == ".db":
+        raise LogOpenError(f"{path}: a .db (SQLite) log cannot be read gzipped; gunzip it first")
+    return suffix, gzipped
+
+
+def _open_binary(path: Path, gzipped: bool) -> io.BufferedIOBase:
+    """Open raw or gzip bytes; a file claiming .gz must carry the gzip magic."""
+    if not gzipped:
+        return path.open("rb")
+    with path.open("rb") as probe:
+        if probe.read(2) != _GZIP_MAGIC:
+            raise LogOpenError(f"{path}: not a gzip file")
+    # From the path, not a file object: GzipFile closes only files it opened itself.
+    return gzip.GzipFile(path, mode="rb")
+
+
+def _describe_exception(exc: BaseException) -> str:
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+# --------------------------------------------------------------------------- candump
+
+
+class CandumpLogReader(LogReader):
+    """candump ``-L`` lines: ``(1700000000.123456) can0 01011840#B84E0EBC000000FF``."""
+
+    def __init__(self, path: Path, default_bus: str, *, gzipped: bool = False) -> None:
+        super().__init__(path, default_bus)
+        self._file: io.BufferedIOBase | None = _open_binary(path, gzipped)
+
+    def close(self) -> None:
+        file, self._file = self._file, None
+        if file is not None:
+            file.close()
+
+    def _frames(self) -> Iterator[Frame]:
+        # One frame per yield rather than lists of frames: frames that die young keep
+        # the cyclic GC cheap, and at these rates that matters more than yield cost.
+        file = self._file
+        if file is None:
+            return
+        stats = self.stats
+        ids: dict[bytes, tuple[int, bool, bool]] = {}
+        buses: dict[bytes, str] = {}
+        unhexlify = binascii.unhexlify
+        make_frame = Frame
+        line_number = 0
+        frames = 0  # of the current block
+        try:
+            for lines in _line_blocks(file):
+                for line in lines:
+                    line_number += 1
+                    parts = line.split()
+                    # Fast path, inlined because it runs a million times per log: a
+                    # classic frame whose id and bus tokens were already validated by
+                    # _parse_candump_fields (only valid tokens enter the caches). Any
+                    # doubt falls through to that function, which has the full grammar
+                    # and the reasons; tests check both paths agree.
+                    if len(parts) == 3:
+                        stamp, bus_token, body = parts
+                        id_token, hash_mark, payload = body.partition(b"#")
+                        ident = ids.get(id_token)
+                        bus = buses.get(bus_token)
+                        if (
+                            ident is not None
+                            and bus is not None
+                            and hash_mark
+                            and stamp[0] == 40  # "("
+                            and stamp[-1] == 41  # ")"
+                        ):
+                            try:
+                                timestamp = float(stamp[1:-1])
+                                if payload[:1] == b"#":
+                                    brs = _FD_FAST_FLAGS.get(payload[1:2])
+                                    data = unhexlify(payload[2:])
+                                    if (
+                                        brs is not None
+                                        and len(data) in _CANFD_LENGTHS
+                                        and -1e15 < timestamp < 1e15
+                                    ):
+                                        frames += 1
+                                        yield make_frame(
+                                            timestamp,
+                                            bus,
+                                            ident[0],
+                                            data,
+                                            ident[1],
+                                            ident[2],
+                                            False,
+                                            True,
+                                            brs,
+                                        )
+                                        continue
+                                else:
+                                    data = unhexlify(payload)
+                                    if len(data) <= 8 and -1e15 < timestamp < 1e15:
+                                        frames += 1
+                                        yield make_frame(
+                                            timestamp, bus, ident[0], data, ident[1], ident[2]
+                                        )
+                                        continue
+                            except ValueError:  # binascii.Error too: remote, junk
+                                pass
+                    elif not parts:
+                        continue  # blank lines are not bad
+                    try:
+                        frame = _parse_candump_fields(parts, ids, buses)
+                    except _BadLine as bad:
+                        if bad.reason is not None:
+                            stats.add_bad_line(line_number, _bad_line_reason(line, bad.reason))
+                        continue
+                    frames += 1
+                    yield frame
+                # Published per megabyte block: a store per line costs real time here.
+                stats.frames += frames
+                frames = 0
+        except (OSError, EOFError, ValueError) as exc:
+            # I/O error or damaged gzip stream (zlib.error, BadGzipFile, EOFError on a
+            # cut .gz): keep what was read.
+            stats.mark_truncated(f"after line {line_number}: {_describe_exception(exc)}")
+        finally:
+            stats.frames += frames
+            self.close()
+
+
+class _BadLine(Exception):
+    """A line that is not a frame; ``reason`` None means skip it silently (comment)."""
+
+    def __init__(self, reason: str | None) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _bad_line_reason(line: bytes, reason: str) -> str:
+    if line is _LONG_LINE or len(line) > MAX_LINE_BYTES:
+        return f"line longer than {MAX_LINE_BYTES} bytes"
+    return reason
+
+
+def _line_blocks(file: io.BufferedIOBase) -> Iterator[list[bytes]]:
+    """Lines (without newline) a megabyte at a time; an overlong line becomes _LONG_LINE.
+
+    Reading big chunks and splitting them is far faster than line iteration, and it
+    bounds memory: a gigabyte with no newline is skipped, not loaded. ``read1`` (at
+    most one underlying read) rather than ``read``: on a cut ``.gz``, ``read`` raises
+    and drops the whole partly decompressed chunk, ``read1`` hands it over first.
+    """
+    tail = b""
+    in_long_line = False
+    while True:
+        chunk = file.read1(_CHUNK_BYTES)
+        if not chunk:
+            break
+        lines = chunk.split(b"\n")
+        if in_long_line:
+            if len(lines) == 1:
+                continue  # still inside the overlong line
+            del lines[0]  # its end; the line was already reported
+            in_long_line = False
+        elif tail:
+            lines[0] = tail + lines[0]
+        tail = lines.pop()
+        if len(tail) > MAX_LINE_BYTES:
+            lines.append(_LONG_LINE)
+            tail = b""
+            in_long_line = True
+        if lines:
+            yield lines
+    if tail:
+        yield [tail]
+
+
+def parse_candump_line(line: str | bytes) -> Frame:
+    """Parse one candump ``-L`` line; ValueError with the reason if it is not a frame."""
+    raw = line.encode("utf-8", "surrogateescape") if isinstance(line, str) else line
+    parts = raw.split()
+    if not parts:
+        raise ValueError("blank line")
+    try:
+        return _parse_candump_fields(parts, {}, {})
+    except _BadLine as bad:
+        raise ValueError(bad.reason or "comment line") from None
+
+
+def _parse_candump_fields(
+    parts: list[bytes],
+    ids: dict[bytes, tuple[int, bool, bool]],
+    buses: dict[bytes, str],
+) -> Frame:
+    """The candump grammar; raises _BadLine. Ordered so a plain data frame is cheapest."""
+    if len(parts) != 3:
+        first = parts[0]
+        if first[:1] == b"#" or first[:2] == b"//":
+            raise _BadLine(None)
+        if len(parts) == 4 and parts[3] in _DIRECTIONS:
+            del parts[3]
+        else:
+            raise _BadLine("expected '(timestamp) interface id#data'")
+    stamp, bus_token, body = parts
+
+    if stamp[:1] != b"(" or stamp[-1:] != b")":
+        raise _BadLine("timestamp not in parentheses")
+    try:
+        timestamp = float(stamp[1:-1])
+    except ValueError:
+        raise _BadLine("bad timestamp") from None
+    if not -1e15 < timestamp < 1e15:  # also rejects nan and inf
+        raise _BadLine("bad timestamp")
+
+    bus = buses.get(bus_token)
+    if bus is None:
+        bus = _check_bus_name(bus_token)
+        if len(buses) < _MAX_CACHED_TOKENS:
+            buses[bus_token] = bus
+
+    sep = body.find(b"#")
+    if sep < 0:
+        raise _BadLine("missing '#' between id and data")
+    id_token = body[:sep]
+    ident = ids.get(id_token)
+    if ident is None:
+        ident = _check_id(id_token)
+        if len(ids) < _MAX_CACHED_TOKENS:
+            ids[id_token] = ident
+    arbitration_id, is_extended, is_error = ident
+
+    payload = body[sep + 1 :]
+    kind = payload[:1]
+    if kind == b"#":
+        return _parse_fd(timestamp, bus, ident, payload)
+    if kind == b"R" or kind == b"r":
+        return _parse_remote(timestamp, bus, ident, payload)
+    try:
+        data = binascii.unhexlify(payload)
+    except binascii.Error:
+        data = _parse_odd_classic_payload(payload)
+    if len(data) > 8:
+        raise _BadLine("classic CAN data longer than 8 bytes")
+    return Frame(timestamp, bus, arbitration_id, data, is_extended, is_error)
+
+
+def _check_bus_name(token: bytes) -> str:
+    try:
+        name = token.decode("ascii")
+    except UnicodeDecodeError:
+        raise _BadLine("interface name is not ASCII") from None
+    if not name.isprintable():
+        raise _BadLine("interface name has control characters")
+    return name
+
+
+def _check_id(token: bytes) -> tuple[int, bool, bool]:
+    """(arbitration id, extended, error frame) for an id token, validated once."""
+    if len(token) not in (3, 8):
+        raise _BadLine("id must be 3 (standard) or 8 (extended) hex digits")
+    if token.translate(None, _HEX_DIGITS):
+        raise _BadLine("id is not hex")
+    value = int(token, 16)
+    if len(token) == 3:
+        if value > CAN_SFF_MASK:
+            raise _BadLine("standard id above 0x7FF")
+        return value, False, False
+    if value & CAN_ERR_FLAG:
+        if value & ~(CAN_ERR_FLAG | CAN_EFF_MASK):
+            raise _BadLine("error frame id has other flag bits set")
+        # SocketCAN error frame: the low bits are the error class (0x04 controller,
+        # 0x40 bus-off, 0x80 bus error, 0x100 restarted, ...), not a device id.
+        return value & CAN_EFF_MASK, True, True
+    if value > CAN_EFF_MASK:
+        raise _BadLine("extended id has flag bits set")
+    return value, True, False
+
+
+def _unhex(text: bytes) -> bytes:
+    try:
+        return binascii.unhexlify(text)
+    except binascii.Error:
+        if len(text) % 2:
+            raise _BadLine("odd number of hex digits in data") from None
+        raise _BadLine("data is not hex") from None
+
+
+def _parse_odd_classic_payload(payload: bytes) -> bytes:
+    """Data that failed the fast path: the ``_<len8_dlc>`` suffix, or a bad line."""
+    data_text, underscore, dlc_text = payload.partition(b"_")
+    if underscore:
+        # can-utils writes 8 data bytes plus "_9".."_F" for a raw DLC above 8.
+        data = _unhex(data_text)
+        if len(data) != 8 or len(dlc_text) != 1 or dlc_text not in b"9ABCDEFabcdef":
+            raise _BadLine("bad raw DLC suffix")
+        return data
+    return _unhex(payload)
+
+
+def _parse_fd(timestamp: float, bus: str, ident: tuple[int, bool, bool], payload: bytes) -> Frame:
+    arbitration_id, is_extended, is_error = ident
+    flags_text = payload[1:2]
+    if not flags_text or flags_text not in b"0123456789ABCDEFabcdef":
+        raise _BadLine("CAN FD frame without a flags digit")
+    flags = int(flags_text, 16)
+    if flags & ~_CANFD_FLAGS:
+        raise _BadLine("unknown CAN FD flags")
+    data = _unhex(payload[2:])
+    if len(data) not in _CANFD_LENGTHS:
+        raise _BadLine(f"CAN FD length {len(data)} is not a valid FD length")
+    return Frame(
+        timestamp,
+        bus,
+        arbitration_id,
+        data,
+        is_extended,
+        is_error,
+        False,
+        True,
+        bool(flags & _CANFD_BRS),
+    )
+
+
+def _parse_remote(
+    timestamp: float, bus: str, ident: tuple[int, bool, bool], payload: bytes
+) -> Frame:
+    arbitration_id, is_extended, is_error = ident
+    dlc_text = payload[1:]
+    if not dlc_text:
+        dlc = 0
+    elif len(dlc_text) == 1 and dlc_text in b"012345678":
+        dlc = int(dlc_text)
+    else:
+        raise _BadLine("bad remote frame DLC")
+    return Frame(timestamp, bus, arbitration_id, b"", is_extended, is_error, True, dlc=dlc)
+
+
+# ------------------------------------------------------------------------ python-can
+
+
+def bus_name_for_channel(channel: object, default_bus: str) -> str:
+    """The canwatch bus name for a python-can message channel (see module docstring)."""
+    if channel is None or channel == "":
+        return default_bus
+    if isinstance(channel, int):
+        return f"can{channel}"
+    return str(channel)
+
+
+def frame_from_message(msg: can.Message, bus: str) -> Frame:
+    """Convert a python-can message, recognising error frames by flag or id bit."""
+    arbitration_id = int(msg.arbitration_id)
+    is_error = bool(msg.is_error_frame)
+    if arbitration_id & CAN_ERR_FLAG:
+        # Readers that pass the raw SocketCAN id through leave the class in the low bits.
+        is_error = True
+    if is_error or msg.is_extended_id:
+        arbitration_id &= CAN_EFF_MASK
+    else:
+        arbitration_id &= CAN_SFF_MASK
+    data = bytes(msg.data) if msg.data is not None else b""
+    return Frame(
+        timestamp=float(msg.timestamp),
+        bus=bus,
+        arbitration_id=arbitration_id,
+        data=data,
+        is_extended=bool(msg.is_extended_id),
+        is_error=is_error,
+        is_remote=bool(msg.is_remote_frame),
+        is_fd=bool(msg.is_fd),
+        bitrate_switch=bool(msg.bitrate_switch),
+        dlc=int(msg.dlc),
+    )
+
+
+class PythonCanLogReader(LogReader):
+    """ASC, BLF, TRC, CSV and SQLite logs through python-can's readers.
+
+    Readers are built directly rather than through ``can.LogReader`` because that
+    drops reader options for ``.gz`` files and we need ASC's absolute timestamps.
+    """
+
+    def __init__(self, path: Path, default_bus: str, *, suffix: str, gzipped: bool = False) -> None:
+        super().__init__(path, default_bus)
+        self.suffix = suffix
+        self.gzipped = gzipped
+        # TRC numbers channels from 1 and python-can's TRC reader passes that through;
+        # ASC and BLF readers already subtract 1.
+        self._channel_base = 1 if suffix == ".trc" else 0
+        self._asc_relative = False
+        self._reader: MessageReader | None = self._open_reader()
+
+    def _open_reader(self) -> MessageReader:
+        path, suffix = self.path, self.suffix
+        if suffix == ".db":
+            return _open_sqlite(path)
+        if suffix == ".blf":
+            binary = _open_binary(path, self.gzipped)
+            if binary.read(4) != _BLF_MAGIC:
+                binary.close()
+                raise LogOpenError(f"{path}: not a BLF file")
+            binary.seek(0)
+            try:
+                return can.BLFReader(cast(BinaryIO, binary))
+            except Exception as exc:
+                binary.close()
+                raise LogOpenError(f"{path}: bad BLF header ({_describe_exception(exc)})") from None
+        text = _open_text(path, self.gzipped)
+        if suffix == ".asc":
+            # Absolute (wall-clock) times from the "Begin Triggerblock" date, so ASC
+            # frames line up with logs of other formats; relative if that fails.
+            return can.ASCReader(text, relative_timestamp=self._asc_relative)
+        if suffix == ".trc":
+            return can.TRCReader(text)
+        return can.CSVReader(text)
+
+    def close(self) -> None:
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            try:
+                reader.stop()
+            except Exception:  # closing a damaged file must not mask the real story
+                logger.debug("closing %s failed", self.path, exc_info=True)
+
+    def _frames(self) -> Iterator[Frame]:
+        stats = self.stats
+        default_bus = self.default_bus
+        names: dict[object, str] = {}
+        try:
+            while self._reader is not None:
+                try:
+                    for msg in self._reader:
+                        channel = msg.channel
+                        bus = names.get(channel)
+                        if bus is None:
+                            bus = self._bus_name(channel, default_bus)
+                            names[channel] = bus
+                        frame = frame_from_message(msg, bus)
+                        stats.frames += 1
+                        yield frame
+                    break
+                except Exception as exc:
+                    if self._retry_asc_relative(exc):
+                        continue
+                    stats.mark_truncated(f"after {stats.frames} frames: {_describe_exception(exc)}")
+                    return
+            if not stats.truncated:
+                self._check_blf_complete()
+        finally:
+            self.close()
+
+    def _bus_name(self, channel: object, default_bus: str) -> str:
+        if isinstance(channel, int) and self._channel_base:
+            channel = max(channel - self._channel_base, 0)
+        return bus_name_for_channel(channel, default_bus)
+
+    def _retry_asc_relative(self, exc: Exception) -> bool:
+        """An ASC date python-can cannot parse (locale): reread with relative times."""
+        if (
+            self.suffix != ".asc"
+            or self._asc_relative
+            or self.stats.frames
+            or "datetime" not in str(exc)
+        ):
+            return False
+        logger.info("%s: unreadable ASC date (%s); timestamps are relative", self.path, exc)
+        self.close()
+        self._asc_relative = True
+        self._reader = self._open_reader()
+        return True
+
+    def _check_blf_complete(self) -> None:
+        """python-can ends a cut BLF silently; compare with the size its header claims."""
+        reader = self._reader
+        if self.suffix != ".blf" or self.gzipped or reader is None:
+            return
+        claimed = int(getattr(reader, "file_size", 0) or 0)
+        actual = self.path.stat().st_size
+        if claimed > actual:
+            self.stats.mark_truncated(
+                f"file is {actual} bytes but its header says {claimed}: cut short"
+            )
+        elif claimed <= _BLF_HEADER_ONLY_SIZE < actual:
+            self.stats.mark_truncated(
+                "BLF header was never finalized (writer did not close the file); "
+                "frames buffered at the end may be missing"
+            )
+
+
+_BLF_HEADER_ONLY_SIZE: Final = 144  # python-can writes this size until the log is closed
+
+
+def _open_text(path: Path, gzipped: bool) -> TextIO:
+    # Undecodable bytes become U+FFFD: python-can's text readers skip lines they do
+    # not recognise, so junk costs a line, not the rest of the file.
+    if gzipped:
+        binary = _open_binary(path, gzipped=True)
+        return io.TextIOWrapper(cast(BinaryIO, binary), encoding="utf-8", errors="replace")
+    return path.open("r", encoding="utf-8", errors="replace")
+
+
+def _open_sqlite(path: Path) -> MessageReader:
+    with path.open("rb") as probe:
+        if probe.read(len(_SQLITE_MAGIC)) != _SQLITE_MAGIC:
+            raise LogOpenError(f"{path}: not an SQLite database")
+    try:
+        # Read-only URI: a plain connect() would create the file if it vanished.
+        connection = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            row = connection.execute(
+                "SELECT 1 FROM sqlite_master WHERE type='table' AND name='messages'"
+            ).fetchone()
+        finally:
+            connection.close()
+    except sqlite3.Error as exc:
+        raise LogOpenError(f"{path}: unreadable SQLite database ({exc})") from None
+    if row is None:
+        raise LogOpenError(f"{path}: SQLite database has no 'messages' table (python-can format)")
+    return can.SqliteReader(str(path))
