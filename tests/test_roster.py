@@ -289,3 +289,13 @@ def test_not_utf8(tmp_path: Path) -> None:
 
 def test_roster_error_is_a_value_error() -> None:
     assert issubclass(RosterError, ValueError)
+
+
+def test_device_type_alias_from_older_docs() -> None:
+    roster = parse_roster(
+        '[[device]]\nbus = "can0"\ndevice_type = "Ultrasonic Sensor"\nmanufacturer = "Grapple"\n'
+        'device_number = 3\nname = "LaserCAN"\n',
+        "robot.toml",
+    )
+    (entry,) = roster.entries
+    assert (entry.device_type, entry.manufacturer) == (6, 6)

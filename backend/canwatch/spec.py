@@ -58,6 +58,7 @@ class SpecTables:
     device_type_names: tuple[str, ...]  # 32 entries, reserved ones "Reserved (N)"
     manufacturer_names: tuple[str, ...]  # 256 entries
     manufacturer_aliases: MappingProxyType[int, tuple[str, ...]]
+    device_type_aliases: MappingProxyType[int, tuple[str, ...]]
     device_type_reserved: frozenset[int]
     manufacturer_reserved: frozenset[int]
     broadcasts: MappingProxyType[int, Broadcast]
@@ -117,6 +118,9 @@ def build_tables(ids: dict[str, Any], heartbeat: dict[str, Any]) -> SpecTables:
         manufacturer_names=_names(ids["manufacturers"], 256),
         manufacturer_aliases=MappingProxyType(
             {int(m["value"]): tuple(m["aliases"]) for m in ids["manufacturers"] if m.get("aliases")}
+        ),
+        device_type_aliases=MappingProxyType(
+            {int(d["value"]): tuple(d["aliases"]) for d in ids["device_types"] if d.get("aliases")}
         ),
         device_type_reserved=_reserved(ids["device_type_reserved"]),
         manufacturer_reserved=_reserved(ids["manufacturer_reserved"]),

@@ -168,6 +168,9 @@ def _names(spec: SpecTables) -> tuple[dict[str, int], dict[str, int]]:
     for v, aliases in spec.manufacturer_aliases.items():
         for alias in aliases:
             makers.setdefault(_norm(alias), v)
+    for v, aliases in spec.device_type_aliases.items():  # older docs' names
+        for alias in aliases:
+            types.setdefault(_norm(alias), v)
     return types, makers
 
 
@@ -241,8 +244,9 @@ class _Parser:
         self.type_names, self.maker_names = _names(spec)
         # normalised -> as spelled in the spec, for "did you mean" hints
         self.spelled = {_norm(n): n for n in (*spec.device_type_names, *spec.manufacturer_names)}
-        for aliases in spec.manufacturer_aliases.values():
-            self.spelled.update({_norm(a): a for a in aliases})
+        for table in (spec.manufacturer_aliases, spec.device_type_aliases):
+            for aliases in table.values():
+                self.spelled.update({_norm(a): a for a in aliases})
 
     def error(self, line: int | None, message: str) -> RosterError:
         return RosterError(self.source, line, message)
