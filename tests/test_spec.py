@@ -74,3 +74,12 @@ def test_tables_are_read_only() -> None:
         spec.broadcasts[99] = spec.broadcasts[0]  # type: ignore[index]
     with pytest.raises(AttributeError):
         spec.revision = "x"  # type: ignore[misc]
+
+
+def test_known_ids_agree_with_their_hex_and_the_decoder() -> None:
+    from canwatch.decode.heartbeat import HEARTBEAT_ID
+
+    ids = json.loads((FRC / "ids.json").read_text())
+    for known in ids["known_ids"]:
+        assert known["arbitration_id"] == int(known["hex"], 16), known["name"]
+    assert load_spec().heartbeat_layouts[0].arbitration_id == HEARTBEAT_ID == 0x01011840
