@@ -1,0 +1,105 @@
+<!-- Shell: sticky header (match bar, alarm banner, tabs) and the active view. -->
+<script lang="ts">
+  import { onMount } from 'svelte';
+  import { provideApp, type App } from './lib/stores/app.svelte';
+  import { unlockAudio } from './lib/sound';
+  import { PROTOCOL_VERSION } from './lib/protocol';
+  import { TABS } from './lib/tabs';
+  import AlertBanner from './views/AlertBanner.svelte';
+  import Alarms from './views/Alarms.svelte';
+  import Buses from './views/Buses.svelte';
+  import Devices from './views/Devices.svelte';
+  import Frames from './views/Frames.svelte';
+  import MatchBar from './views/MatchBar.svelte';
+  import Nav from './views/Nav.svelte';
+
+  let { app }: { app: App } = $props();
+  // svelte-ignore state_referenced_locally
+  provideApp(app);
+
+  let header: HTMLElement | undefined = $state();
+  const tab = $derived(app.ui.tab);
+  const hello = $derived(app.telemetry.hello);
+  const tabLabel = $derived(TABS.find((t) => t.id === tab)?.label ?? '');
+
+  onMount(() => {
+    app.ui.attach(window);
+    app.start();
+    const retry = () => app.client.retryNow();
+    const onVisible = () => document.visibilityState === 'visible' && retry();
+    window.addEventListener('online', retry);
+    document.addEventListener('visibilitychange', onVisible);
+    // Audio needs a gesture: if sound was left on, unlock it at the first tap/key.
+    const unlock = () => {
+      if (app.ui.soundOn) unlockAudio();
+    };
+    window.addEventListener('pointerdown', unlock, { once: true });
+    window.addEventListener('keydown', unlock, { once: true });
+    // Sticky side panels sit below the sticky header, whose height varies (banner, phone).
+    const ro = new ResizeObserver(() => {
+      document.documentElement.style.setProperty('--header-h', `${header?.offsetHeight ?? 0}px`);
+    });
+    if (header) ro.observe(header);
+    return () => {
+      window.removeEventListener('online', retry);
+      document.removeEventListener('visibilitychange', onVisible);
+      window.removeEventListener('pointerdown', unlock);
+      window.removeEventListener('keydown', unlock);
+      ro.disconnect();
+      app.ui.detach();
+      app.stop();
+    };
+  });
+</script>
+
+<header class="top" bind:this={header}>
+  <MatchBar />
+  <AlertBanner />
+  {#if hello && hello.protocol !== PROTOCOL_VERSION}
+    <p class="notice" role="status" data-testid="protocol-notice">
+      The server speaks protocol {hello.protocol}, this dashboard {PROTOCOL_VERSION}: some values may be
+      missing. Rebuild the frontend (scripts/setup-frontend.sh).
+    </p>
+  {/if}
+  <Nav />
+</header>
+
+<main>
+  <div id="panel-{tab}" role="tabpanel" aria-labelledby="tab-{tab}" aria-label={tabLabel}>
+    {#if tab === 'alarms'}
+      <Alarms />
+    {:else if tab === 'devices'}
+      <Devices />
+    {:else if tab === 'frames'}
+      <Frames />
+    {:else}
+      <Buses />
+    {/if}
+  </div>
+</main>
+
+<style>
+  .top {
+    position: sticky;
+    top: 0;
+    z-index: 20;
+    box-shadow: 0 2px 10px rgb(0 0 0 / 0.25);
+  }
+  .notice {
+    margin: 0;
+    padding: 6px 12px;
+    background: var(--warn-bg);
+    color: var(--warn);
+    font-weight: 600;
+    border-bottom: 1px solid var(--border);
+  }
+  main {
+    padding: 12px;
+    max-width: 1800px;
+    margin: 0 auto;
+    min-width: 0;
+  }
+  @media (min-width: 900px) {
+    main { padding: 16px 20px; }
+  }
+</style>

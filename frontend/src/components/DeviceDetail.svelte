@@ -1,0 +1,155 @@
+<!--
+  Detail of one device: facts, then every API it sends with rate, period and the last
+  payload, bytes that changed since the previous payload this browser saw highlighted,
+  and decoded signals when the backend sends them (optional `signals` / `units`).
+-->
+<script lang="ts">
+  import type { Device } from '../lib/protocol';
+  import type { PayloadView } from '../lib/payloads';
+  import { displayName, STATUS_LABEL, typeModel } from '../lib/devices';
+  import {
+    formatAge,
+    formatApiId,
+    formatCount,
+    formatLogTime,
+    formatPeriod,
+    formatRate,
+    formatSignal,
+    hexBytes,
+  } from '../lib/format';
+
+  interface Props {
+    device: Device;
+    payloads: ReadonlyMap<number, PayloadView>;
+    logNow: number | null;
+    onClose: () => void;
+  }
+
+  let { device, payloads, logNow, onClose }: Props = $props();
+  let closeButton: HTMLButtonElement | undefined = $state();
+
+  // Move focus into the panel when it opens (keyboard and screen-reader users).
+  $effect(() => {
+    closeButton?.focus();
+  });
+
+  const apis = $derived([...device.apis].sort((a, b) => a.api_id - b.api_id));
+
+  function ago(t: number | null): string {
+    if (t === null) return 'never';
+    return logNow === null ? '—' : `${formatAge((logNow - t) * 1000)} ago`;
+  }
+
+  function onKeydown(e: KeyboardEvent) {
+    if (e.key === 'Escape') {
+      e.preventDefault();
+      onClose();
+    }
+  }
+</script>
+
+<!-- svelte-ignore a11y_no_noninteractive_element_interactions -->
+<section class="detail panel" aria-labelledby="detail-title" data-testid="device-detail" onkeydown={onKeydown}>
+  <header>
+    <div class="title">
+      <h2 id="detail-title">{displayName(device)}</h2>
+      <span class="chip {device.status === 'online' ? 'ok' : device.status === 'offline' ? 'crit' : 'warn'}">
+        {STATUS_LABEL[device.status] ?? device.status}
+      </span>
+    </div>
+    <button type="button" bind:this={closeButton} onclick={onClose} aria-label="Close device detail">Close</button>
+  </header>
+
+  <dl class="facts">
+    <div><dt>Key</dt><dd class="mono">{device.key}</dd></div>
+    <div><dt>Bus</dt><dd>{device.bus}</dd></div>
+    <div><dt>Manufacturer</dt><dd>{device.manufacturer_name} <span class="muted">({device.manufacturer})</span></dd></div>
+    <div><dt>Device type</dt><dd>{device.device_type_name} <span class="muted">({device.device_type})</span></dd></div>
+    <div><dt>Model</dt><dd>{device.model ?? '—'}</dd></div>
+    <div><dt>Device number</dt><dd>{device.device_number}</dd></div>
+    <div><dt>Frames</dt><dd>{formatCount(device.frames)} · {formatRate(device.frames_per_s)}</dd></div>
+    <div><dt>First seen</dt><dd>{device.first_seen === null ? 'never' : formatLogTime(device.first_seen)}</dd></div>
+    <div><dt>Last seen</dt><dd>{ago(device.last_seen)}</dd></div>
+    <div><dt>Outages</dt><dd>{device.outages} <span class="muted">(longest {formatAge(device.longest_outage_ms)})</span></dd></div>
+    <div><dt>Type / model</dt><dd>{typeModel(device)}</dd></div>
+  </dl>
+
+  <h3 class="section-title">APIs <span class="muted">({apis.length})</span></h3>
+  {#if apis.length === 0}
+    <p class="empty">No frames from this device yet</p>
+  {:else}
+    <ul class="apis">
+      {#each apis as api (api.api_id)}
+        {@const p = payloads.get(api.api_id)}
+        {@const changed = new Set(p?.changed ?? [])}
+        <li class="api" data-testid="device-api">
+          <div class="api-head">
+            <span class="mono id" title="api id">{formatApiId(api.api_id)}</span>
+            <span>class {api.api_class} · index {api.api_index}</span>
+            <span>{formatRate(api.rate_hz)}</span>
+            <span>period {formatPeriod(api.period_ms)}</span>
+            <span class="muted">{formatCount(api.frames)} frames · {ago(api.last_t)}</span>
+          </div>
+          <div class="payload mono" aria-label="Last payload">
+            {#each hexBytes(api.last_data) as byte, i (i)}
+              <span class="byte" class:changed={changed.has(i)}>{byte}</span>
+            {/each}
+            {#if hexBytes(api.last_data).length === 0}<span class="muted">(no data)</span>{/if}
+          </div>
+          {#if api.signals && Object.keys(api.signals).length > 0}
+            <dl class="signals">
+              {#each Object.entries(api.signals) as [name, value] (name)}
+                <div><dt>{name}</dt><dd>{formatSignal(value, api.units?.[name])}</dd></div>
+              {/each}
+            </dl>
+          {/if}
+        </li>
+      {/each}
+    </ul>
+  {/if}
+</section>
+
+<style>
+  .detail {
+    display: grid;
+    gap: 12px;
+    padding: 12px;
+    min-width: 0;
+    align-content: start;
+  }
+  header {
+    display: flex;
+    justify-content: space-between;
+    gap: 8px;
+    align-items: flex-start;
+  }
+  .title { display: flex; flex-wrap: wrap; gap: 8px; align-items: center; min-width: 0; }
+  h2 { margin: 0; font-size: 1.3rem; overflow-wrap: anywhere; }
+  .facts {
+    margin: 0;
+    display: grid;
+    grid-template-columns: repeat(auto-fill, minmax(15ch, 1fr));
+    gap: 8px 16px;
+  }
+  .facts div, .signals div { min-width: 0; }
+  dt { font-size: 0.75rem; color: var(--muted); text-transform: uppercase; letter-spacing: 0.04em; }
+  dd { margin: 0; font-weight: 600; overflow-wrap: anywhere; }
+  .apis { list-style: none; margin: 0; padding: 0; display: grid; gap: 8px; }
+  .api {
+    padding: 8px;
+    border: 1px solid var(--border);
+    border-radius: var(--radius);
+    background: var(--surface-2);
+    display: grid;
+    gap: 6px;
+  }
+  .api-head { display: flex; flex-wrap: wrap; gap: 2px 14px; font-size: 0.9rem; }
+  .id { font-weight: 700; }
+  .payload { font-size: 1.05rem; display: flex; flex-wrap: wrap; gap: 2px; }
+  .signals {
+    margin: 0;
+    display: grid;
+    grid-template-columns: repeat(auto-fill, minmax(16ch, 1fr));
+    gap: 4px 12px;
+  }
+</style>

@@ -1,0 +1,186 @@
+/**
+ * Alarm ordering, the "new critical alarm" attention logic and the event filter.
+ * Plain functions over protocol objects, so the rules are tested without a DOM.
+ */
+import type { Alarm, Device, Event, Severity } from './protocol';
+import { deviceKey, deviceName, formatAge, formatLogTime, formatMatchContext } from './format';
+
+export const SEVERITY_RANK: Record<Severity, number> = { critical: 0, warning: 1, info: 2 };
+
+export const SEVERITY_LABEL: Record<Severity, string> = {
+  critical: 'CRITICAL',
+  warning: 'WARNING',
+  info: 'INFO',
+};
+
+/** Critical on top, then warning, info; inside a severity the newest condition first. */
+export function sortAlarms(alarms: readonly Alarm[]): Alarm[] {
+  return [...alarms].sort(
+    (a, b) =>
+      (SEVERITY_RANK[a.severity] ?? 9) - (SEVERITY_RANK[b.severity] ?? 9) ||
+      b.since - a.since ||
+      a.key.localeCompare(b.key),
+  );
+}
+
+export function countCritical(alarms: readonly Alarm[]): number {
+  let n = 0;
+  for (const a of alarms) if (a.severity === 'critical') n++;
+  return n;
+}
+
+/**
+ * One raised critical alarm waiting for a human to acknowledge it. It stays even
+ * after the condition clears (`active` false): a CAN device that dropped out for two
+ * seconds during a match is exactly what the crew must hear about.
+ */
+export interface PendingAlert {
+  /** key + since: the same key raised again later is a new alert. */
+  id: string;
+  alarm: Alarm;
+  active: boolean;
+}
+
+export function alertId(a: Alarm): string {
+  return `${a.key}@${a.since}`;
+}
+
+export interface AlertUpdate {
+  pending: PendingAlert[];
+  /** Alerts first seen in this update (beep for these). */
+  raised: PendingAlert[];
+}
+
+/** Fold the current active alarm list into the pending (unacknowledged) alerts. */
+export function updateAlerts(
+  pending: readonly PendingAlert[],
+  alarms: readonly Alarm[],
+  acknowledged: ReadonlySet<string>,
+): AlertUpdate {
+  const activeIds = new Set<string>();
+  const raised: PendingAlert[] = [];
+  const known = new Map(pending.map((p) => [p.id, p]));
+  for (const a of alarms) {
+    if (a.severity !== 'critical') continue;
+    const id = alertId(a);
+    activeIds.add(id);
+    if (!known.has(id) && !acknowledged.has(id)) {
+      const p: PendingAlert = { id, alarm: a, active: true };
+      known.set(id, p);
+      raised.push(p);
+    }
+  }
+  const next: PendingAlert[] = [];
+  for (const p of known.values()) {
+    const active = activeIds.has(p.id);
+    next.push(active === p.active ? p : { ...p, active });
+  }
+  // Newest first in the banner.
+  next.sort((a, b) => b.alarm.since - a.alarm.since);
+  return { pending: next, raised };
+}
+
+export interface EventFilter {
+  severity: Severity | '';
+  kind: string;
+  bus: string;
+}
+
+/** Newest first, filtered; `limit` bounds what the timeline renders. */
+export function filterEvents(events: readonly Event[], f: EventFilter, limit = Infinity): Event[] {
+  const out: Event[] = [];
+  for (let i = events.length - 1; i >= 0 && out.length < limit; i--) {
+    const e = events[i]!;
+    if (f.severity && e.severity !== f.severity) continue;
+    if (f.kind && e.kind !== f.kind) continue;
+    if (f.bus && e.bus !== f.bus) continue;
+    out.push(e);
+  }
+  return out;
+}
+
+/** Distinct values for the filter menus, sorted. */
+export function distinct<T>(items: readonly T[], pick: (item: T) => string): string[] {
+  return [...new Set(items.map(pick))].filter(Boolean).sort();
+}
+
+// ---- view models -------------------------------------------------------------------
+
+export interface AlarmView {
+  key: string;
+  severity: Severity;
+  severityLabel: string;
+  /** Device name when the alarm is about a device, else the bus. */
+  subject: string;
+  message: string;
+  bus: string;
+  /** How long the condition has held: "12 s". */
+  held: string;
+  /** "Q42 teleop T-45 s" or "". */
+  context: string;
+  kind: string;
+}
+
+/** Device name as the crew knows it, with the model from the device table when known. */
+export function refName(
+  ref: Alarm['device'],
+  devices: ReadonlyMap<string, Device>,
+): string | null {
+  if (!ref) return null;
+  const d = devices.get(deviceKey(ref));
+  return deviceName(ref.name ? ref : { ...ref, name: d?.name ?? null }, d?.model ?? null);
+}
+
+export function alarmView(
+  a: Alarm,
+  devices: ReadonlyMap<string, Device>,
+  logNow: number | null,
+): AlarmView {
+  return {
+    key: a.key,
+    severity: a.severity,
+    severityLabel: SEVERITY_LABEL[a.severity] ?? String(a.severity).toUpperCase(),
+    subject: refName(a.device, devices) ?? `bus ${a.bus}`,
+    message: a.message,
+    bus: a.bus,
+    held: logNow === null ? '—' : formatAge((logNow - a.since) * 1000),
+    context: formatMatchContext(a.match),
+    kind: a.kind,
+  };
+}
+
+export interface EventView {
+  seq: number;
+  severity: Severity;
+  severityLabel: string;
+  kind: string;
+  bus: string;
+  subject: string | null;
+  message: string;
+  /** "14:05:09" for epoch log times. */
+  at: string;
+  ago: string;
+  context: string;
+  /** Repeats folded into this event by the server (shown as "×N"), 1 when single. */
+  count: number;
+}
+
+export function eventView(
+  e: Event,
+  devices: ReadonlyMap<string, Device>,
+  logNow: number | null,
+): EventView {
+  return {
+    seq: e.seq,
+    severity: e.severity,
+    severityLabel: SEVERITY_LABEL[e.severity] ?? String(e.severity).toUpperCase(),
+    kind: e.kind,
+    bus: e.bus,
+    subject: refName(e.device, devices),
+    message: e.message,
+    at: formatLogTime(e.t),
+    ago: logNow === null ? '' : `${formatAge((logNow - e.t) * 1000)} ago`,
+    context: formatMatchContext(e.match),
+    count: typeof e.count === 'number' && e.count > 1 ? e.count : 1,
+  };
+}

@@ -1,0 +1,63 @@
+import { describe, expect, it } from 'vitest';
+import { filterDevices, formatLastSeen, groupDevices, nextSort, sortDevices, statusCounts } from './devices';
+import { device, T0 } from '../test/fixtures';
+
+const devs = [
+  device({ device_number: 3, status: 'online', frames_per_s: 50 }),
+  device({ device_number: 1, status: 'offline', frames_per_s: 0 }),
+  device({ device_number: 2, status: 'missing', frames_per_s: 0, last_seen: null, model: null }),
+  device({ device_number: 5, device_type: 8, manufacturer: 5, model: 'PDH', name: 'Power', frames_per_s: 40 }),
+  device({ device_number: 4, bus: 'can_s1', manufacturer: 4, manufacturer_name: 'CTR Electronics', model: 'Talon FX' }),
+];
+
+describe('sortDevices', () => {
+  it('default status order puts problems first', () => {
+    const s = sortDevices(devs, { key: 'status', dir: 'asc' });
+    expect(s.map((d) => d.status).slice(0, 2)).toEqual(['offline', 'missing']);
+  });
+  it('by number both ways, stable tie-breaks', () => {
+    expect(sortDevices(devs, { key: 'device_number', dir: 'asc' }).map((d) => d.device_number)).toEqual([1, 2, 3, 4, 5]);
+    expect(sortDevices(devs, { key: 'device_number', dir: 'desc' }).map((d) => d.device_number)).toEqual([5, 4, 3, 2, 1]);
+  });
+  it('by name uses what the crew sees (roster, model + number, table names)', () => {
+    const names = sortDevices(devs, { key: 'name', dir: 'asc' }).map((d) => d.device_number);
+    expect(names).toEqual([5, 2, 1, 3, 4]); // Power, REV Robotics Motor Controller 2, SPARK MAX 1, SPARK MAX 3, Talon FX 4
+  });
+  it('clicking a header toggles direction; activity columns start descending', () => {
+    expect(nextSort({ key: 'name', dir: 'asc' }, 'name')).toEqual({ key: 'name', dir: 'desc' });
+    expect(nextSort({ key: 'name', dir: 'asc' }, 'frames_per_s')).toEqual({ key: 'frames_per_s', dir: 'desc' });
+    expect(nextSort({ key: 'name', dir: 'asc' }, 'device_number')).toEqual({ key: 'device_number', dir: 'asc' });
+  });
+});
+
+describe('filterDevices', () => {
+  it('text matches name, model, maker and number; every word must match', () => {
+    expect(filterDevices(devs, { text: 'talon', status: 'all' }).map((d) => d.device_number)).toEqual([4]);
+    expect(filterDevices(devs, { text: 'spark 3', status: 'all' }).map((d) => d.device_number)).toEqual([3]);
+    expect(filterDevices(devs, { text: '#5', status: 'all' }).map((d) => d.device_number)).toEqual([5]);
+    expect(filterDevices(devs, { text: 'power', status: 'all' }).map((d) => d.device_number)).toEqual([5]);
+  });
+  it('status filter, including "problem" = not online', () => {
+    expect(filterDevices(devs, { text: '', status: 'problem' }).map((d) => d.device_number)).toEqual([1, 2]);
+    expect(filterDevices(devs, { text: '', status: 'offline' }).map((d) => d.device_number)).toEqual([1]);
+  });
+  it('groups per bus with totals', () => {
+    const g = groupDevices(devs, { text: '', status: 'problem' }, { key: 'device_number', dir: 'asc' });
+    expect(g.map((x) => [x.bus, x.devices.length, x.total])).toEqual([
+      ['can_s0', 2, 4],
+      ['can_s1', 0, 1],
+    ]);
+  });
+  it('counts statuses', () => {
+    expect(statusCounts(devs)).toEqual({ online: 3, offline: 1, missing: 1 });
+  });
+});
+
+describe('formatLastSeen', () => {
+  it('an online device under 1.5 s reads "< 1 s" (counters come once a second)', () => {
+    expect(formatLastSeen(device({ last_seen: T0 - 0.9 }), T0)).toBe('< 1 s');
+    expect(formatLastSeen(device({ status: 'offline', last_seen: T0 - 0.9 }), T0)).toBe('900 ms');
+    expect(formatLastSeen(device({ status: 'offline', last_seen: T0 - 12 }), T0)).toBe('12 s');
+    expect(formatLastSeen(device({ last_seen: null }), T0)).toBe('never');
+  });
+});

@@ -1,0 +1,104 @@
+/**
+ * Run-time lists of the protocol's field names, so a test can hold protocol.ts
+ * against the backend's JSON schema (interfaces vanish at run time). The type checks
+ * below fail to compile when a list misses a field of its interface or names one it
+ * does not have, so the lists cannot drift from protocol.ts.
+ */
+import type {
+  Alarm,
+  Bus,
+  BusErrors,
+  DeltaMsg,
+  Device,
+  DeviceApi,
+  DeviceRef,
+  FrameRow,
+  FramesMsg,
+  HelloMsg,
+  Match,
+  MatchContext,
+  SnapshotMsg,
+  Source,
+} from './protocol';
+
+type Exactly<T, L extends readonly PropertyKey[]> = [Exclude<keyof T, L[number]>] extends [never]
+  ? [Exclude<L[number], keyof T>] extends [never]
+    ? true
+    : false
+  : false;
+const check = <T extends true>(): T | undefined => undefined;
+
+const DEVICE_REF = ['bus', 'device_type', 'manufacturer', 'device_number', 'name'] as const;
+const MATCH_CONTEXT = ['mode', 'match_number', 'match_time', 'tournament_type'] as const;
+const DEVICE_API = [
+  'api_id', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data', 'last_t',
+  'arbitration_id', 'signals', 'units',
+] as const; // prettier-ignore
+const DEVICE = [
+  'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
+  'device_number', 'name', 'model', 'status', 'frames', 'first_seen', 'last_seen',
+  'frames_per_s', 'outages', 'longest_outage_ms', 'apis',
+] as const; // prettier-ignore
+const BUS_ERRORS = ['bus_error', 'bus_off', 'controller', 'other'] as const;
+const BUS = [
+  'name', 'frames', 'error_frames', 'frames_per_s', 'utilization', 'utilization_peak', 'bitrate',
+  'errors', 'state',
+] as const; // prettier-ignore
+const MATCH = [
+  't', 'bus', 'match_time', 'match_number', 'replay_number', 'red_alliance', 'enabled',
+  'autonomous', 'test', 'watchdog', 'tournament_type', 'year', 'month', 'day', 'hour', 'minute',
+  'second', 'mode', 'time_utc', 'age_ms', 'heartbeat_ok', 'tournament_name',
+] as const; // prettier-ignore
+/** Event's named fields; kind-specific extras ride along. */
+const EVENT = ['seq', 't', 'bus', 'kind', 'severity', 'message', 'device', 'match'] as const;
+const ALARM = ['key', 'kind', 'severity', 'since', 'bus', 'message', 'device', 'match'] as const;
+const SOURCE = ['name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last_error'] as const;
+const FRAME_ROW = [
+  'bus', 'id', 'extended', 'dlc', 'data', 'changed', 'period_ms', 'count', 'last_t', 'error', 'fd',
+] as const; // prettier-ignore
+const HELLO = ['type', 'server', 'version', 'protocol', 'spec_revision', 'delta_hz'] as const;
+const SNAPSHOT = ['type', 'seq', 't', 'sources', 'buses', 'devices', 'match', 'alarms', 'events'] as const;
+const DELTA = SNAPSHOT;
+const FRAMES = ['type', 'seq', 't', 'subscription', 'rows'] as const;
+
+check<Exactly<DeviceRef, typeof DEVICE_REF>>();
+check<Exactly<MatchContext, typeof MATCH_CONTEXT>>();
+check<Exactly<DeviceApi, typeof DEVICE_API>>();
+check<Exactly<Device, typeof DEVICE>>();
+check<Exactly<BusErrors, typeof BUS_ERRORS>>();
+check<Exactly<Bus, typeof BUS>>();
+check<Exactly<Match, typeof MATCH>>();
+check<Exactly<Alarm, typeof ALARM>>();
+check<Exactly<Source, typeof SOURCE>>();
+check<Exactly<FrameRow, typeof FRAME_ROW>>();
+check<Exactly<HelloMsg, typeof HELLO>>();
+check<Exactly<SnapshotMsg, typeof SNAPSHOT>>();
+check<Exactly<DeltaMsg, typeof DELTA>>();
+check<Exactly<FramesMsg, typeof FRAMES>>();
+
+/** Schema $defs name -> the fields protocol.ts has for it. */
+export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
+  DeviceRef: DEVICE_REF,
+  MatchContext: MATCH_CONTEXT,
+  DeviceApi: DEVICE_API,
+  Device: DEVICE,
+  BusErrors: BUS_ERRORS,
+  Bus: BUS,
+  Match: MATCH,
+  Event: EVENT,
+  Alarm: ALARM,
+  Source: SOURCE,
+  FrameRow: FRAME_ROW,
+  Hello: HELLO,
+  Snapshot: SNAPSHOT,
+  Delta: DELTA,
+  Frames: FRAMES,
+};
+
+/**
+ * Optional fields the frontend renders when present but the backend does not send
+ * yet: decoded signals with units per api (the device detail panel shows them).
+ */
+export const FRONTEND_ONLY: Record<string, readonly string[]> = {
+  DeviceApi: ['signals', 'units'],
+};

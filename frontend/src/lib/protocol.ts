@@ -1,0 +1,284 @@
+/**
+ * TypeScript mirror of the canwatch wire protocol, version 1 (docs/protocol.md).
+ *
+ * The backend's pydantic models (backend/canwatch/api/schemas.py) are the source of
+ * truth; field names here are spelled exactly as on the wire (snake_case) so a message
+ * can be used as-is without a mapping layer. All `t` values are LOG time in seconds
+ * (frame timestamps), never the browser's clock.
+ */
+
+export const PROTOCOL_VERSION = 1;
+
+export type Mode = 'disabled' | 'autonomous' | 'teleop' | 'test';
+export type Severity = 'critical' | 'warning' | 'info';
+export type DeviceStatus = 'online' | 'offline' | 'missing';
+export type BusState = 'ok' | 'warning' | 'bus_off' | 'unknown';
+export type SourceStatus = 'waiting' | 'connecting' | 'active' | 'error' | 'stopped';
+
+/** Identifies a device inside events and alarms (no counters). */
+export interface DeviceRef {
+  bus: string;
+  device_type: number;
+  manufacturer: number;
+  device_number: number;
+  name?: string | null;
+}
+
+/** Match state from the latest heartbeat on the event's bus, when it was raised. */
+export interface MatchContext {
+  mode: Mode;
+  match_number: number;
+  match_time: number;
+  tournament_type: number;
+}
+
+/** One API (api_class + api_index) a device has been seen sending. */
+export interface DeviceApi {
+  api_id: number;
+  api_class: number;
+  api_index: number;
+  frames: number;
+  period_ms: number | null;
+  rate_hz: number | null;
+  /** Hex string of the last payload, e.g. "b84e0ebc000000ff". */
+  last_data: string;
+  last_t: number;
+  /** The full 29-bit id of this api. */
+  arbitration_id: number;
+  /** Optional: decoded values when the backend knows this frame's layout. */
+  signals?: Record<string, number | string | boolean | null>;
+  /** Optional: unit per signal name (e.g. "V", "A", "rpm"). */
+  units?: Record<string, string>;
+}
+
+export interface Device {
+  /** "bus/device_type/manufacturer/device_number", e.g. "can_s0/2/5/12". */
+  key: string;
+  bus: string;
+  device_type: number;
+  device_type_name: string;
+  manufacturer: number;
+  manufacturer_name: string;
+  device_number: number;
+  /** From the roster (what the team calls it), null when not in the roster. */
+  name: string | null;
+  /** Guessed from traffic or from the roster, e.g. "SPARK MAX". */
+  model: string | null;
+  status: DeviceStatus;
+  frames: number;
+  first_seen: number | null;
+  last_seen: number | null;
+  frames_per_s: number;
+  outages: number;
+  longest_outage_ms: number | null;
+  apis: DeviceApi[];
+}
+
+export interface BusErrors {
+  bus_error: number;
+  bus_off: number;
+  controller: number;
+  other: number;
+}
+
+export interface Bus {
+  name: string;
+  frames: number;
+  error_frames: number;
+  frames_per_s: number;
+  /** 0..1 over the last full 1 s window. */
+  utilization: number;
+  utilization_peak: number;
+  bitrate: number;
+  errors: BusErrors;
+  state: BusState;
+}
+
+/** The latest universal heartbeat of one bus (raw fields as decoded). */
+export interface Match {
+  t: number;
+  bus: string;
+  /** Seconds left in the match period; 255 outside an FMS match (observed). */
+  match_time: number;
+  match_number: number;
+  replay_number: number;
+  red_alliance: boolean;
+  enabled: boolean;
+  autonomous: boolean;
+  test: boolean;
+  /** System watchdog: actuators may run only while set. */
+  watchdog: boolean;
+  tournament_type: number;
+  /** Raw 6-bit field: (calendar year - 1900) mod 64 (observed). */
+  year: number;
+  /** Raw field, 0-based: 0 = January (observed). */
+  month: number;
+  day: number;
+  /** UTC (observed). */
+  hour: number;
+  minute: number;
+  second: number;
+  mode: Mode;
+  /** ISO time resolved by the server (year unwrapped), null when unknown. */
+  time_utc: string | null;
+  /** Log now - t when the server sent it. */
+  age_ms: number;
+  /** age_ms <= 100 and no heartbeat_lost alarm: the robot program is alive. */
+  heartbeat_ok: boolean;
+  /** e.g. "Qualification". */
+  tournament_name: string;
+}
+
+export interface Event {
+  seq: number;
+  t: number;
+  bus: string;
+  kind: string;
+  severity: Severity;
+  message: string;
+  device: DeviceRef | null;
+  match: MatchContext | null;
+  /** Kind-specific extra fields (e.g. outage_ms) ride along untyped. */
+  [extra: string]: unknown;
+}
+
+/** A condition that holds now; `key` is stable while it holds. */
+export interface Alarm {
+  key: string;
+  kind: string;
+  severity: Severity;
+  since: number;
+  bus: string;
+  message: string;
+  device: DeviceRef | null;
+  match: MatchContext | null;
+}
+
+export interface Source {
+  name: string;
+  kind: string;
+  status: SourceStatus;
+  frames: number;
+  bad_lines: number;
+  errors: number;
+  last_error: string | null;
+}
+
+/** cansniffer-style row: one per bus + arbitration id. */
+export interface FrameRow {
+  bus: string;
+  id: number;
+  extended: boolean;
+  dlc: number;
+  data: string;
+  /** Byte indices that changed since the previous frame of this id. */
+  changed: number[];
+  period_ms: number | null;
+  count: number;
+  last_t: number;
+  error: boolean;
+  fd: boolean;
+}
+
+/** The server accepts exactly one of the two (backend api/ws.py). */
+export interface Subscription {
+  bus?: string | null;
+  device_key?: string | null;
+}
+
+// ---- server -> client -------------------------------------------------------------
+
+export interface HelloMsg {
+  type: 'hello';
+  server: string;
+  version: string;
+  protocol: number;
+  spec_revision: string;
+  delta_hz: number;
+}
+
+export interface SnapshotMsg {
+  type: 'snapshot';
+  seq: number;
+  /** Log time now; null before the first frame. */
+  t: number | null;
+  sources: Source[];
+  buses: Bus[];
+  devices: Device[];
+  match: Match[];
+  alarms: Alarm[];
+  /** Newest 200. */
+  events: Event[];
+}
+
+export interface DeltaMsg {
+  type: 'delta';
+  seq: number;
+  t: number | null;
+  /** The complete list; left out when no source changed. */
+  sources?: Source[];
+  buses: Bus[];
+  devices: Device[];
+  match: Match[];
+  /** The complete active list when it changed, else null. */
+  alarms: Alarm[] | null;
+  /** New events, and folded ones again (same seq, bumped `count`). */
+  events: Event[];
+}
+
+export interface FramesMsg {
+  type: 'frames';
+  /** Counts frames messages to this client: its own sequence, not the delta one. */
+  seq: number;
+  t: number | null;
+  subscription: Subscription;
+  rows: FrameRow[];
+}
+
+export interface ErrorMsg {
+  type: 'error';
+  message: string;
+}
+
+export interface PongMsg {
+  type: 'pong';
+}
+
+export type ServerMessage = HelloMsg | SnapshotMsg | DeltaMsg | FramesMsg | ErrorMsg | PongMsg;
+
+// ---- client -> server -------------------------------------------------------------
+
+export interface SubscribeMsg extends Subscription {
+  type: 'subscribe';
+}
+
+export type ClientMessage =
+  | SubscribeMsg
+  | { type: 'unsubscribe' }
+  | { type: 'resync' }
+  | { type: 'ping' };
+
+const SERVER_TYPES = new Set<string>(['hello', 'snapshot', 'delta', 'frames', 'error', 'pong']);
+
+/**
+ * Parse one WebSocket text message. Only the envelope is checked (a known `type`, and
+ * a numeric `seq` where the protocol has one): the server is ours and validated by its
+ * own schema, and checking every field of 300 devices at 10 Hz would cost frame time.
+ * Returns null for anything that is not a protocol message.
+ */
+export function parseServerMessage(text: string): ServerMessage | null {
+  let value: unknown;
+  try {
+    value = JSON.parse(text);
+  } catch {
+    return null;
+  }
+  if (typeof value !== 'object' || value === null) return null;
+  const type = (value as { type?: unknown }).type;
+  if (typeof type !== 'string' || !SERVER_TYPES.has(type)) return null;
+  if (type === 'snapshot' || type === 'delta' || type === 'frames') {
+    const seq = (value as { seq?: unknown }).seq;
+    if (typeof seq !== 'number') return null;
+  }
+  return value as ServerMessage;
+}

@@ -1,0 +1,109 @@
+import { describe, expect, it, vi } from 'vitest';
+import { testApp } from '../../test/app';
+import { alarm, bus, delta, device, frameRow, framesMsg, match, snapshot, T0 } from '../../test/fixtures';
+
+describe('App stores', () => {
+  it('publishes reduced state once per flush, keeping untouched collections', () => {
+    const { app, feed } = testApp();
+    expect(app.telemetry.ready).toBe(false);
+    feed(snapshot({ devices: [device({ device_number: 1 })] }));
+    expect(app.telemetry.ready).toBe(true);
+    const buses = app.telemetry.buses;
+    feed(delta(2, { devices: [device({ device_number: 2 })] }));
+    expect(app.telemetry.devices.size).toBe(2);
+    expect(app.telemetry.buses).toBe(buses);
+  });
+
+  it('several messages before a flush publish only the final state', () => {
+    const { app } = testApp();
+    app.handleMessage(snapshot());
+    app.handleMessage(delta(2, { devices: [device({ status: 'offline' })] }));
+    expect(app.telemetry.devices.size).toBe(0); // nothing published yet
+    app.flushNow();
+    expect(app.telemetry.devices.get('can_s0/2/5/12')?.status).toBe('offline');
+  });
+
+  it('estimates log now on the client clock since the last message', () => {
+    const { app, clock, feed } = testApp();
+    feed(snapshot({ t: T0 }));
+    expect(app.telemetry.logNow(clock.now + 500)).toBeCloseTo(T0 + 0.5);
+  });
+
+  it('counts active critical alarms and raises the banner for new ones', () => {
+    const { app, feed } = testApp();
+    feed(snapshot({ alarms: [alarm(), alarm({ key: 'w', severity: 'warning' })] }));
+    expect(app.telemetry.criticalCount).toBe(1);
+    expect(app.alerts.pending.map((p) => p.alarm.key)).toEqual([alarm().key]);
+    app.alerts.acknowledge(app.alerts.pending[0]!.id);
+    feed(delta(2, { alarms: [alarm(), alarm({ key: 'w', severity: 'warning' })] }));
+    expect(app.alerts.pending).toEqual([]);
+  });
+
+  it('keeps bus history from published bus updates', () => {
+    const { app, feed } = testApp();
+    feed(snapshot({ t: T0, buses: [bus()] }));
+    feed(delta(2, { t: T0 + 1, buses: [bus({ frames_per_s: 10 })] }));
+    expect(app.history.history.get('can_s0')?.framesPerS).toEqual([4000, 10]);
+  });
+
+  it('server error messages are kept for display', () => {
+    vi.spyOn(console, 'warn').mockImplementation(() => {});
+    const { app, feed } = testApp();
+    feed({ type: 'error', message: 'bad subscribe message' });
+    expect(app.connection.serverError).toBe('bad subscribe message');
+  });
+});
+
+describe('FramesStore', () => {
+  it('subscribes through the client once per bus and drops old rows on a change', () => {
+    const { app, feed } = testApp();
+    const sub = vi.spyOn(app.client, 'subscribe');
+    app.frames.subscribe({ bus: 'can_s0' });
+    app.frames.subscribe({ bus: 'can_s0' });
+    expect(sub).toHaveBeenCalledTimes(1);
+    feed(framesMsg([frameRow({ id: 1 }), frameRow({ id: 2 })]));
+    expect(app.frames.rows.size).toBe(2);
+    app.frames.subscribe({ bus: 'can_s1' });
+    app.flushNow();
+    expect(app.frames.rows.size).toBe(0);
+    expect(sub).toHaveBeenLastCalledWith({ bus: 'can_s1' });
+  });
+
+  it('ignores frames when not subscribed', () => {
+    const { app, feed } = testApp();
+    feed(framesMsg([frameRow()]));
+    expect(app.frames.rows.size).toBe(0);
+  });
+
+  it('pause freezes the rows and their clock; resume jumps to live', () => {
+    const { app, clock, feed } = testApp();
+    app.frames.subscribe({ bus: 'can_s0' });
+    feed(framesMsg([frameRow({ id: 1, count: 1 })], T0));
+    app.frames.setPaused(true);
+    const frozenNow = app.frames.logNow(clock.now);
+    clock.now += 5000;
+    feed(framesMsg([frameRow({ id: 1, count: 2 })], T0 + 5));
+    expect([...app.frames.rows.values()][0]!.count).toBe(1);
+    expect(app.frames.logNow(clock.now)).toBe(frozenNow);
+    app.frames.setPaused(false);
+    app.flushNow();
+    expect([...app.frames.rows.values()][0]!.count).toBe(2);
+  });
+
+  it('prunes ids that went silent', () => {
+    const { app, clock, feed } = testApp();
+    app.frames.subscribe({ bus: 'can_s0' });
+    feed(framesMsg([frameRow({ id: 1, last_t: T0 }), frameRow({ id: 2, last_t: T0 })], T0));
+    clock.now += 2000;
+    feed(framesMsg([frameRow({ id: 2, last_t: T0 + 6 })], T0 + 6));
+    expect([...app.frames.rows.values()].map((r) => r.id)).toEqual([2]);
+  });
+});
+
+describe('match store wiring', () => {
+  it('match by bus', () => {
+    const { app, feed } = testApp();
+    feed(snapshot({ match: [match(), match({ bus: 'can_s1' })] }));
+    expect([...app.telemetry.match.keys()]).toEqual(['can_s0', 'can_s1']);
+  });
+});

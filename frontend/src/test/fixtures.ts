@@ -1,0 +1,178 @@
+/** Builders for protocol objects in tests: valid defaults, override what matters. */
+import type {
+  Alarm,
+  Bus,
+  DeltaMsg,
+  Device,
+  DeviceApi,
+  Event,
+  FrameRow,
+  FramesMsg,
+  Match,
+  SnapshotMsg,
+} from '../lib/protocol';
+
+export const T0 = 1_739_380_000; // log time, epoch seconds (as candump logs carry)
+
+export function api(over: Partial<DeviceApi> = {}): DeviceApi {
+  return {
+    api_id: 0x61,
+    api_class: 6,
+    api_index: 1,
+    frames: 100,
+    period_ms: 20,
+    rate_hz: 50,
+    last_data: '0011223344556677',
+    last_t: T0,
+    arbitration_id: 0x02051840 | 12,
+    ...over,
+  };
+}
+
+export function device(over: Partial<Device> & { device_number?: number } = {}): Device {
+  const bus = over.bus ?? 'can_s0';
+  const device_type = over.device_type ?? 2;
+  const manufacturer = over.manufacturer ?? 5;
+  const device_number = over.device_number ?? 12;
+  return {
+    key: `${bus}/${device_type}/${manufacturer}/${device_number}`,
+    bus,
+    device_type,
+    device_type_name: 'Motor Controller',
+    manufacturer,
+    manufacturer_name: 'REV Robotics',
+    device_number,
+    name: null,
+    model: 'SPARK MAX',
+    status: 'online',
+    frames: 1000,
+    first_seen: T0 - 60,
+    last_seen: T0,
+    frames_per_s: 150,
+    outages: 0,
+    longest_outage_ms: null,
+    apis: [api()],
+    ...over,
+  };
+}
+
+export function bus(over: Partial<Bus> = {}): Bus {
+  return {
+    name: 'can_s0',
+    frames: 100_000,
+    error_frames: 0,
+    frames_per_s: 4000,
+    utilization: 0.42,
+    utilization_peak: 0.6,
+    bitrate: 1_000_000,
+    errors: { bus_error: 0, bus_off: 0, controller: 0, other: 0 },
+    state: 'ok',
+    ...over,
+  };
+}
+
+export function match(over: Partial<Match> = {}): Match {
+  return {
+    t: T0 - 0.012,
+    bus: 'can_s0',
+    match_time: 135,
+    match_number: 42,
+    replay_number: 1,
+    red_alliance: true,
+    enabled: true,
+    autonomous: false,
+    test: false,
+    watchdog: true,
+    tournament_type: 2,
+    year: 125,
+    month: 1,
+    day: 12,
+    hour: 16,
+    minute: 45,
+    second: 23,
+    mode: 'teleop',
+    time_utc: null,
+    age_ms: 12,
+    heartbeat_ok: true,
+    tournament_name: 'Qualification',
+    ...over,
+  };
+}
+
+export function alarm(over: Partial<Alarm> = {}): Alarm {
+  return {
+    key: 'device_offline:can_s0/2/5/12',
+    kind: 'device_offline',
+    severity: 'critical',
+    since: T0 - 5,
+    bus: 'can_s0',
+    message: 'no frames for 500 ms',
+    device: { bus: 'can_s0', device_type: 2, manufacturer: 5, device_number: 12, name: null },
+    match: { mode: 'teleop', match_number: 42, match_time: 45, tournament_type: 2 },
+    ...over,
+  };
+}
+
+export function event(seq: number, over: Partial<Event> = {}): Event {
+  return {
+    seq,
+    t: T0 - 100 + seq,
+    bus: 'can_s0',
+    kind: 'device_offline',
+    severity: 'warning',
+    message: `event ${seq}`,
+    device: null,
+    match: null,
+    ...over,
+  };
+}
+
+export function snapshot(over: Partial<SnapshotMsg> = {}): SnapshotMsg {
+  return {
+    type: 'snapshot',
+    seq: 1,
+    t: T0,
+    sources: [],
+    buses: [bus()],
+    devices: [device()],
+    match: [match()],
+    alarms: [],
+    events: [],
+    ...over,
+  };
+}
+
+export function delta(seq: number, over: Partial<DeltaMsg> = {}): DeltaMsg {
+  return {
+    type: 'delta',
+    seq,
+    t: T0 + (seq - 1) * 0.1,
+    buses: [],
+    devices: [],
+    match: [],
+    alarms: null,
+    events: [],
+    ...over,
+  };
+}
+
+export function frameRow(over: Partial<FrameRow> = {}): FrameRow {
+  return {
+    bus: 'can_s0',
+    id: 0x0205184c,
+    extended: true,
+    dlc: 8,
+    data: '0011223344556677',
+    changed: [],
+    period_ms: 20,
+    count: 10,
+    last_t: T0,
+    error: false,
+    fd: false,
+    ...over,
+  };
+}
+
+export function framesMsg(rows: FrameRow[], t = T0, seq = 1): FramesMsg {
+  return { type: 'frames', seq, t, subscription: {}, rows };
+}

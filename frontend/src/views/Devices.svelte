@@ -1,0 +1,167 @@
+<!-- Device tables per bus, filter bar and the detail panel of the selected device. -->
+<script lang="ts">
+  import { untrack } from 'svelte';
+  import DeviceDetail from '../components/DeviceDetail.svelte';
+  import DeviceTable from '../components/DeviceTable.svelte';
+  import {
+    DEFAULT_SORT,
+    groupDevices,
+    nextSort,
+    statusCounts,
+    type DeviceFilter,
+    type DeviceSort,
+    type StatusFilter,
+  } from '../lib/devices';
+  import { trackPayloads, type PayloadView } from '../lib/payloads';
+  import { useApp } from '../lib/stores/app.svelte';
+
+  const { telemetry, clock, ui } = useApp();
+
+  let filter = $state<DeviceFilter>({ text: '', status: 'all' });
+  let sort = $state<DeviceSort>(DEFAULT_SORT);
+  let selectedKey = $state<string | null>(null);
+  let payloads = $state.raw<ReadonlyMap<number, PayloadView>>(new Map());
+  let returnFocusTo: HTMLElement | null = null;
+
+  const logNow = $derived(telemetry.logNow(clock.now));
+  const groups = $derived(groupDevices(telemetry.devices.values(), filter, sort));
+  const counts = $derived(statusCounts(telemetry.devices.values()));
+  const selected = $derived(selectedKey ? (telemetry.devices.get(selectedKey) ?? null) : null);
+
+  // Remember each API's previous payload while its device is open, to mark changed bytes.
+  $effect(() => {
+    const d = selected;
+    if (!d) return;
+    payloads = trackPayloads(
+      untrack(() => payloads),
+      d.apis,
+    );
+  });
+
+  function open(key: string) {
+    if (key !== selectedKey) payloads = new Map();
+    returnFocusTo = document.activeElement as HTMLElement | null;
+    selectedKey = key;
+  }
+
+  function close() {
+    selectedKey = null;
+    payloads = new Map();
+    returnFocusTo?.focus?.();
+    returnFocusTo = null;
+  }
+
+  const STATUS_OPTIONS: Array<{ value: StatusFilter; label: string }> = [
+    { value: 'all', label: 'All' },
+    { value: 'problem', label: 'Problems' },
+    { value: 'offline', label: 'Offline' },
+    { value: 'missing', label: 'Missing' },
+    { value: 'online', label: 'Online' },
+  ];
+
+  function countFor(v: StatusFilter): number {
+    if (v === 'all') return counts.online + counts.offline + counts.missing;
+    if (v === 'problem') return counts.offline + counts.missing;
+    return counts[v];
+  }
+</script>
+
+<div class="devices-view" class:with-detail={!!selected}>
+  <div class="main">
+    <div class="toolbar filters">
+      <label class="search">
+        <span class="visually-hidden">Filter devices</span>
+        <input
+          type="search"
+          placeholder="Filter: name, model, maker, #number"
+          value={filter.text}
+          oninput={(e) => (filter = { ...filter, text: e.currentTarget.value })}
+          data-testid="device-filter"
+          autocomplete="off"
+          spellcheck="false"
+        />
+      </label>
+      <div class="status-filter" role="radiogroup" aria-label="Status filter">
+        {#each STATUS_OPTIONS as o (o.value)}
+          <button
+            type="button"
+            role="radio"
+            aria-checked={filter.status === o.value}
+            class:on={filter.status === o.value}
+            data-testid="status-filter-{o.value}"
+            onclick={() => (filter = { ...filter, status: o.value })}
+          >
+            {o.label} <span class="n">{countFor(o.value)}</span>
+          </button>
+        {/each}
+      </div>
+    </div>
+
+    {#if !telemetry.ready}
+      <p class="empty">Waiting for the server…</p>
+    {:else if groups.length === 0}
+      <p class="empty">No devices seen yet</p>
+    {:else}
+      {#each groups as g (g.bus)}
+        <DeviceTable
+          bus={g.bus}
+          devices={g.devices}
+          total={g.total}
+          {sort}
+          {logNow}
+          narrow={ui.narrow}
+          {selectedKey}
+          onSort={(key) => (sort = nextSort(sort, key))}
+          onOpen={open}
+        />
+      {/each}
+    {/if}
+  </div>
+
+  {#if selected}
+    <div class="detail-wrap">
+      <DeviceDetail device={selected} {payloads} {logNow} onClose={close} />
+    </div>
+  {/if}
+</div>
+
+<style>
+  .devices-view {
+    display: grid;
+    gap: 12px;
+    grid-template-columns: minmax(0, 1fr);
+  }
+  .main { display: grid; gap: 14px; min-width: 0; align-content: start; }
+  .filters { align-items: stretch; }
+  .search { flex: 1 1 240px; }
+  .search input { width: 100%; }
+  .status-filter { display: flex; flex-wrap: wrap; gap: 4px; }
+  .status-filter button { padding: 0 10px; font-weight: 600; }
+  .status-filter button.on { background: var(--info-bg); border-color: var(--info); color: var(--text); }
+  .n { color: var(--muted); font-weight: 500; min-width: 2ch; display: inline-block; }
+  .detail-wrap {
+    min-width: 0;
+  }
+  /* Phone / small tablet: the detail is a full-screen sheet above everything. */
+  @media (max-width: 1099px) {
+    .detail-wrap {
+      position: fixed;
+      inset: 0;
+      z-index: 50;
+      overflow: auto;
+      overscroll-behavior: contain;
+      padding: 8px;
+      background: color-mix(in srgb, var(--bg) 92%, transparent);
+    }
+  }
+  @media (min-width: 1100px) {
+    .devices-view.with-detail { grid-template-columns: minmax(0, 1fr) minmax(380px, 34%); }
+    .detail-wrap {
+      position: sticky;
+      top: var(--header-h, 160px);
+      max-height: calc(100vh - var(--header-h, 160px) - 16px);
+      overflow: auto;
+      align-self: start;
+    }
+  }
+</style>
