@@ -236,12 +236,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"])
         raise UsageError(f"bad setting {where}: {err['msg']}") from None
-    if not settings.has_source:
-        print(f"canwatch: {DEMO_SOURCE_NOTE}", file=sys.stderr, flush=True)
     try:
         app = create_app(settings)
     except SourceConfigError as exc:
         raise UsageError(str(exc)) from None
+    if not settings.has_source:
+        print(f"canwatch: {DEMO_SOURCE_NOTE}", file=sys.stderr, flush=True)
     return run_server(app, settings)
 
 

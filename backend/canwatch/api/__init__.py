@@ -1,0 +1,1 @@
+"""REST + WebSocket API of ``canwatch serve`` (FastAPI); protocol in docs/protocol.md."""

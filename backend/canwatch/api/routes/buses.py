@@ -1,0 +1,17 @@
+"""``GET /api/buses``: per bus frames/s, utilization (now and peak), errors and state."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from canwatch.api import schemas
+from canwatch.api.deps import RuntimeDep
+
+router = APIRouter(tags=["buses"])
+
+
+@router.get("/api/buses", response_model=list[schemas.Bus])
+def buses(runtime: RuntimeDep) -> list[dict[str, Any]]:
+    return runtime.bus_dicts()

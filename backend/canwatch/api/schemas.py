@@ -1,0 +1,398 @@
+"""Typed models of every REST response and WebSocket message (docs/protocol.md).
+
+These models are the source of truth of the wire protocol: REST routes declare them
+as ``response_model``, the WebSocket layer validates each message through them before
+it is serialized, and :func:`protocol_json_schema` exports them all as one JSON
+schema for the frontend's ``protocol.ts`` cross-check. Field names are exactly the
+protocol's. Objects come from the monitor as plain dicts (``report.device_dict`` and
+friends, shared with ``canwatch analyze``); the models check and document them.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, get_args
+
+from pydantic import BaseModel, ConfigDict, Field
+from pydantic.json_schema import SkipJsonSchema, models_json_schema
+
+PROTOCOL_VERSION = 1
+
+Severity = Literal["critical", "warning", "info"]
+Mode = Literal["disabled", "autonomous", "teleop", "test"]
+DeviceStatus = Literal["online", "offline", "missing"]
+BusStateName = Literal["ok", "warning", "bus_off", "unknown"]
+SourceStatusName = Literal["waiting", "connecting", "active", "error", "stopped"]
+
+EventKind = Literal[
+    "device_offline",
+    "device_online",
+    "device_found",
+    "device_missing",
+    "device_unexpected",
+    "nonconforming_id",
+    "broadcast",
+    "heartbeat_lost",
+    "heartbeat_restored",
+    "heartbeat_duplicate",
+    "mode_change",
+    "watchdog_off_while_enabled",
+    "bus_off",
+    "bus_error",
+    "bus_recovered",
+    "bus_load_high",
+    "bus_load_normal",
+    "source_failed",
+    "recording_failed",
+]
+#: Every event kind the server emits (the monitor's, plus the server's own);
+#: ``GET /api/events?kind=`` accepts exactly these.
+EVENT_KINDS: tuple[str, ...] = get_args(EventKind)
+
+
+class _Model(BaseModel):
+    # Responses are built by the server; a stray field is a bug to surface in tests.
+    model_config = ConfigDict(extra="forbid")
+
+
+# ---------------------------------------------------------------- shared objects
+class DeviceRef(_Model):
+    bus: str
+    device_type: int
+    manufacturer: int
+    device_number: int
+    name: str | None = None
+
+
+class MatchContext(_Model):
+    mode: Mode
+    match_number: int
+    match_time: int
+    tournament_type: int
+
+
+class DeviceApi(_Model):
+    """One API (= one arbitration id) of a device."""
+
+    api_id: int
+    api_class: int
+    api_index: int
+    frames: int
+    period_ms: float | None
+    rate_hz: float | None
+    last_data: str = Field(description="payload of the latest frame, lower-case hex")
+    last_t: float
+    arbitration_id: int = Field(description="the full 29-bit id (addition to protocol v1)")
+
+
+class Device(_Model):
+    key: str = Field(description="bus/device_type/manufacturer/device_number")
+    bus: str
+    device_type: int
+    device_type_name: str
+    manufacturer: int
+    manufacturer_name: str
+    device_number: int
+    name: str | None
+    model: str | None
+    status: DeviceStatus
+    frames: int
+    first_seen: float | None
+    last_seen: float | None
+    frames_per_s: float
+    outages: int
+    longest_outage_ms: float | None
+    apis: list[DeviceApi]
+
+
+class BusErrors(_Model):
+    bus_error: int
+    bus_off: int
+    controller: int
+    other: int
+
+
+class Bus(_Model):
+    name: str
+    frames: int
+    error_frames: int
+    frames_per_s: float
+    utilization: float = Field(ge=0, le=1, description="last full 1 s window")
+    utilization_peak: float = Field(ge=0, le=1)
+    bitrate: int
+    errors: BusErrors
+    state: BusStateName
+
+
+class Match(_Model):
+    """Latest heartbeat of one bus."""
+
+    t: float
+    bus: str
+    match_time: int
+    match_number: int
+    replay_number: int
+    red_alliance: bool
+    enabled: bool
+    autonomous: bool
+    test: bool
+    watchdog: bool
+    tournament_type: int
+    year: int
+    month: int
+    day: int
+    hour: int
+    minute: int
+    second: int
+    mode: Mode
+    time_utc: str | None
+    age_ms: float
+    heartbeat_ok: bool
+    tournament_name: str = Field(description="e.g. Qualification (addition to protocol v1)")
+
+
+class Event(BaseModel):
+    """A thing that happened; kind-specific fields (``count``, ``outage_ms``, ...) ride along."""
+
+    model_config = ConfigDict(extra="allow")
+
+    seq: int
+    t: float
+    bus: str
+    kind: str = Field(description="one of EVENT_KINDS; new kinds may be added")
+    severity: Severity
+    message: str
+    device: DeviceRef | None
+    match: MatchContext | None
+
+
+class Alarm(_Model):
+    key: str = Field(description="stable while the condition holds")
+    kind: str
+    severity: Severity
+    since: float
+    bus: str
+    message: str
+    device: DeviceRef | None
+    match: MatchContext | None
+
+
+class Source(_Model):
+    name: str
+    kind: str
+    status: SourceStatusName
+    frames: int
+    bad_lines: int
+    errors: int
+    last_error: str | None
+
+
+class FrameRow(_Model):
+    """cansniffer-style row: one per bus + arbitration id."""
+
+    bus: str
+    id: int
+    extended: bool
+    dlc: int
+    data: str
+    changed: list[int] = Field(description="byte indexes that differ from the previous payload")
+    period_ms: float | None
+    count: int
+    last_t: float
+    error: bool
+    fd: bool
+
+
+# ---------------------------------------------------------------- WebSocket: server -> client
+def _absent(value: object) -> bool:
+    return value is None
+
+
+class Hello(_Model):
+    type: Literal["hello"] = "hello"
+    server: Literal["canwatch"] = "canwatch"
+    version: str
+    protocol: Literal[1] = 1
+    spec_revision: str
+    delta_hz: float
+
+
+class Snapshot(_Model):
+    type: Literal["snapshot"] = "snapshot"
+    seq: int
+    t: float | None = Field(description="log time now; null before the first frame")
+    sources: list[Source]
+    buses: list[Bus]
+    devices: list[Device]
+    match: list[Match]
+    alarms: list[Alarm]
+    events: list[Event] = Field(description="the newest 200")
+
+
+class Delta(_Model):
+    type: Literal["delta"] = "delta"
+    seq: int
+    t: float | None
+    sources: list[Source] | SkipJsonSchema[None] = Field(
+        default=None, exclude_if=_absent, description="left out when no source changed"
+    )
+    buses: list[Bus]
+    devices: list[Device]
+    match: list[Match]
+    alarms: list[Alarm] | None = Field(description="the complete active list when it changed")
+    events: list[Event] = Field(description="new events, and folded ones again (same seq)")
+
+
+class Subscription(_Model):
+    """Exactly one of the two; the other is left out of the message."""
+
+    bus: str | SkipJsonSchema[None] = Field(default=None, exclude_if=_absent)
+    device_key: str | SkipJsonSchema[None] = Field(default=None, exclude_if=_absent)
+
+
+class Frames(_Model):
+    type: Literal["frames"] = "frames"
+    seq: int = Field(description="counts frames messages to this client (its own sequence)")
+    t: float | None
+    subscription: Subscription
+    rows: list[FrameRow]
+
+
+class Pong(_Model):
+    type: Literal["pong"] = "pong"
+
+
+class ErrorMessage(_Model):
+    type: Literal["error"] = "error"
+    message: str
+
+
+ServerMessage = Annotated[
+    Hello | Snapshot | Delta | Frames | Pong | ErrorMessage, Field(discriminator="type")
+]
+
+
+# ---------------------------------------------------------------- WebSocket: client -> server
+class _ClientModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SubscribeRequest(_ClientModel):
+    type: Literal["subscribe"]
+    bus: str | None = Field(default=None, min_length=1, max_length=64)
+    device_key: str | None = Field(default=None, min_length=1, max_length=128)
+
+
+class UnsubscribeRequest(_ClientModel):
+    type: Literal["unsubscribe"]
+
+
+class ResyncRequest(_ClientModel):
+    type: Literal["resync"]
+
+
+class PingRequest(_ClientModel):
+    type: Literal["ping"]
+
+
+ClientMessage = Annotated[
+    SubscribeRequest | UnsubscribeRequest | ResyncRequest | PingRequest,
+    Field(discriminator="type"),
+]
+
+
+# ---------------------------------------------------------------- REST
+class Recording(_Model):
+    name: str
+    size: int = Field(description="bytes on disk")
+    frames: int
+    active: bool
+    error: str | None = Field(default=None, description="why it stopped early, if it did")
+
+
+class Health(_Model):
+    status: Literal["ok"] = "ok"
+    server: Literal["canwatch"] = "canwatch"
+    version: str
+    protocol: Literal[1] = 1
+    spec_revision: str
+    uptime_s: float
+    t: float | None = Field(description="log time now")
+    clients: int = Field(description="WebSocket clients connected")
+    frames: int = Field(description="frames processed since start")
+    sources: list[Source]
+    recording: Recording | None
+
+
+class RawFrame(_Model):
+    """One received frame from the recent-frames ring."""
+
+    t: float
+    bus: str
+    id: int
+    extended: bool
+    dlc: int
+    data: str
+    error: bool
+    remote: bool
+    fd: bool
+    brs: bool
+
+
+class ErrorResponse(_Model):
+    detail: str
+
+
+def protocol_json_schema() -> dict[str, Any]:
+    """One JSON schema (draft 2020-12) with every protocol object and message in ``$defs``.
+
+    ``messages.server`` / ``messages.client`` list the WebSocket messages by their
+    ``type``; ``rest`` maps each REST path to its response object.
+    """
+    objects: list[type[BaseModel]] = [
+        DeviceRef, MatchContext, DeviceApi, Device, BusErrors, Bus, Match, Event, Alarm,
+        Source, FrameRow, Subscription,
+        Hello, Snapshot, Delta, Frames, Pong, ErrorMessage,
+        SubscribeRequest, UnsubscribeRequest, ResyncRequest, PingRequest,
+        Recording, Health, RawFrame, ErrorResponse,
+    ]  # fmt: skip
+    _, top = models_json_schema(
+        [(m, "serialization") for m in objects], ref_template="#/$defs/{model}"
+    )
+    ref = "#/$defs/{}".format
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "canwatch protocol",
+        "version": PROTOCOL_VERSION,
+        "$defs": top["$defs"],
+        "messages": {
+            "server": {
+                "hello": {"$ref": ref("Hello")},
+                "snapshot": {"$ref": ref("Snapshot")},
+                "delta": {"$ref": ref("Delta")},
+                "frames": {"$ref": ref("Frames")},
+                "pong": {"$ref": ref("Pong")},
+                "error": {"$ref": ref("ErrorMessage")},
+            },
+            "client": {
+                "subscribe": {"$ref": ref("SubscribeRequest")},
+                "unsubscribe": {"$ref": ref("UnsubscribeRequest")},
+                "resync": {"$ref": ref("ResyncRequest")},
+                "ping": {"$ref": ref("PingRequest")},
+            },
+        },
+        "rest": {
+            "/api/health": {"$ref": ref("Health")},
+            "/api/devices": {"type": "array", "items": {"$ref": ref("Device")}},
+            "/api/devices/{bus}/{device_type}/{manufacturer}/{device_number}": {
+                "$ref": ref("Device")
+            },
+            "/api/match": {"type": "array", "items": {"$ref": ref("Match")}},
+            "/api/alarms": {"type": "array", "items": {"$ref": ref("Alarm")}},
+            "/api/events": {"type": "array", "items": {"$ref": ref("Event")}},
+            "/api/buses": {"type": "array", "items": {"$ref": ref("Bus")}},
+            "/api/frames": {"type": "array", "items": {"$ref": ref("RawFrame")}},
+            "/api/recordings": {"type": "array", "items": {"$ref": ref("Recording")}},
+            "error": {"$ref": ref("ErrorResponse")},
+        },
+        "event_kinds": list(EVENT_KINDS),
+    }

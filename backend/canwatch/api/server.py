@@ -1,0 +1,115 @@
+"""Run the app under uvicorn with canwatch's own signal handling (``canwatch serve``).
+
+uvicorn's ``Server.serve`` re-raises the captured SIGINT/SIGTERM after its graceful
+shutdown, so the process would die of the signal (exit -15 or a KeyboardInterrupt
+traceback) even though everything was closed properly. Here the first SIGINT/SIGTERM
+asks for the graceful shutdown (the lifespan closes sources and flushes the
+recording), a second one forces it, and ``run_server`` returns 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import socket
+import sys
+import threading
+from collections.abc import Generator
+from types import FrameType
+from typing import Any, TextIO
+
+import uvicorn
+from fastapi import FastAPI
+
+from canwatch.api.ws import uvicorn_aborter
+from canwatch.config import Settings
+
+WS_MAX_MESSAGE = 1024 * 1024  # larger client messages close the socket (1009) unread
+GRACEFUL_SHUTDOWN_S = 3.0
+# Kernel send buffer of each connection (Linux doubles it). Autotuning lets a socket
+# to a slow phone hold megabytes of deltas, seconds old by the time they arrive; a
+# small buffer makes a slow client's queue overflow early, so it gets a fresh snapshot
+# instead (newest wins). 128 KiB still moves a recording download at LAN speed.
+SEND_BUFFER_BYTES = 64 * 1024
+
+
+class CanwatchServer(uvicorn.Server):
+    """uvicorn.Server that exits cleanly on SIGTERM and reports where it listens."""
+
+    def __init__(self, config: uvicorn.Config, out: TextIO = sys.stderr) -> None:
+        super().__init__(config)
+        self.out = out
+        self.bound: list[tuple[str, int]] = []
+
+    async def serve(self, sockets: list[socket.socket] | None = None) -> None:
+        if sockets is None:
+            sock = self.config.bind_socket()
+            # set on the listener: accepted connections inherit it
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+            sockets = [sock]
+        await super().serve(sockets=sockets)
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Generator[None, None, None]:
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        handled = (signal.SIGINT, signal.SIGTERM)
+        original = {sig: signal.signal(sig, self._on_signal) for sig in handled}
+        try:
+            yield
+        finally:
+            for sig, handler in original.items():
+                signal.signal(sig, handler)
+        # no re-raise: a requested shutdown that went well is a success (exit 0)
+
+    def _on_signal(self, sig: int, frame: FrameType | None) -> None:
+        if self.should_exit:
+            self.force_exit = True  # second Ctrl-C: stop waiting for connections
+        else:
+            self.should_exit = True
+
+    async def startup(self, sockets: Any = None) -> None:
+        await super().startup(sockets=sockets)
+        for server in getattr(self, "servers", []):
+            for sock in server.sockets:
+                name = sock.getsockname()
+                self.bound.append((str(name[0]), int(name[1])))
+        if self.started and self.bound:
+            host, port = self.bound[0]
+            shown = f"[{host}]" if ":" in host else host
+            print(f"canwatch: serving http://{shown}:{port}/", file=self.out, flush=True)
+
+
+def make_server(app: FastAPI, settings: Settings, out: TextIO = sys.stderr) -> CanwatchServer:
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="warning",
+        access_log=False,
+        lifespan="on",
+        ws_max_size=WS_MAX_MESSAGE,
+        timeout_graceful_shutdown=int(GRACEFUL_SHUTDOWN_S),
+        server_header=False,
+    )
+    server = CanwatchServer(config, out)
+    app.state.abort_connection = uvicorn_aborter(server)
+    return server
+
+
+def run_server(app: FastAPI, settings: Settings, out: TextIO = sys.stderr) -> int:
+    """Serve until SIGINT/SIGTERM; 0 after a clean shutdown, 1 if it could not start."""
+    if app.state.token_generated:
+        print(
+            f"canwatch: {settings.host} is reachable from the network; to start or stop "
+            f"recordings send 'Authorization: Bearer {app.state.token}'",
+            file=out,
+            flush=True,
+        )
+    server = make_server(app, settings, out)
+    try:
+        server.run()
+    except SystemExit as exc:  # uvicorn exits 1 when it cannot bind or the lifespan fails
+        return int(exc.code) if isinstance(exc.code, int) else 1
+    return 0 if server.started else 1

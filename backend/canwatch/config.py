@@ -1,0 +1,116 @@
+"""Server settings for ``canwatch serve``: command line over ``CANWATCH_*`` environment.
+
+Nothing is read at import time. ``Settings()`` reads the environment when it is built
+(``CANWATCH_PORT=8081``, ``CANWATCH_BUSES=socketcan:can0,socketcan:can1``, ...); the CLI
+passes its flags as keyword arguments, which win over the environment, and the result
+goes to :func:`canwatch.api.app.create_app`. Tests build ``Settings(...)`` directly.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+DEMO_SOURCE_NOTE = "no source given: serving the built-in demo robot"
+
+
+def _split_list(value: Any) -> Any:
+    """Accept a JSON list or a comma-separated string for list settings from the env:
+    ``CANWATCH_BUSES=socketcan:can0,slcan:/dev/ttyACM0@115200`` is what people type."""
+    if isinstance(value, str):
+        text = value.strip()
+        if not text:
+            return []
+        if text.startswith("["):
+            return json.loads(text)
+        return [part.strip() for part in text.split(",") if part.strip()]
+    return value
+
+
+class Settings(BaseSettings):
+    """Everything ``serve`` can be told; defaults are the pit-laptop defaults."""
+
+    model_config = SettingsConfigDict(env_prefix="CANWATCH_", extra="ignore", validate_default=True)
+
+    # ---------------------------------------------------------------- sources
+    buses: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="live bus specs, e.g. socketcan:can0 or virtual:robot"
+    )
+    replay: Path | None = Field(default=None, description="a log to replay as if live")
+    speed: float = Field(
+        default=1.0, ge=0, le=1000, description="replay speed, 1 = real time, 0 = max"
+    )
+    loop: bool = Field(default=False, description="restart the replay at its end")
+    demo: bool = Field(default=False, description="serve the built-in simulated robot")
+    default_bus: str = Field(default="can0", description="bus name for logs without one")
+
+    # ---------------------------------------------------------------- monitor
+    roster: Path | None = None
+    offline_after: float = Field(default=0.5, gt=0, le=60)
+    bitrate: int = Field(default=1_000_000, ge=10_000, le=16_000_000)
+    data_bitrate: int | None = Field(default=None, ge=10_000, le=16_000_000)
+    load_threshold: float = Field(default=80.0, gt=0, le=100, description="percent")
+
+    # ---------------------------------------------------------------- server
+    host: str = "127.0.0.1"
+    port: int = Field(default=8080, ge=0, le=65535)  # 0: any free port (tests)
+    token: str | None = Field(default=None, description="Bearer token for mutating endpoints")
+    allowed_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="extra browser origins allowed (CORS and WebSocket)"
+    )
+    frontend_dist: Path | None = Field(
+        default=None, description="built frontend; default frontend/dist"
+    )
+    max_body_bytes: int = Field(default=64 * 1024, ge=1024)
+
+    # ---------------------------------------------------------------- recording
+    record_dir: Path = Path("recordings")
+    record: bool = Field(default=False, description="start recording when the server starts")
+
+    # ---------------------------------------------------------------- live view
+    delta_hz: float = Field(default=10.0, ge=0.5, le=60)
+    frame_ring: int = Field(default=10_000, ge=100, le=1_000_000, description="raw frames kept")
+    ws_queue: int = Field(default=32, ge=2, le=4096, description="messages queued per client")
+    ws_send_timeout: float = Field(
+        default=10.0, gt=0, le=300, description="disconnect a client stuck this long"
+    )
+    max_clients: int = Field(default=64, ge=1, le=4096)
+
+    @field_validator("buses", "allowed_origins", mode="before")
+    @classmethod
+    def _lists(cls, value: Any) -> Any:
+        return _split_list(value)
+
+    @field_validator("allowed_origins")
+    @classmethod
+    def _origins(cls, value: list[str]) -> list[str]:
+        # Browsers send "scheme://host[:port]" with no path and no trailing slash.
+        return [o.strip().rstrip("/").lower() for o in value if o.strip()]
+
+    @property
+    def has_source(self) -> bool:
+        return bool(self.buses) or self.replay is not None or self.demo
+
+    @property
+    def loopback(self) -> bool:
+        return is_loopback_host(self.host)
+
+
+def is_loopback_host(host: str) -> bool:
+    """True when ``host`` only accepts connections from this machine.
+
+    A name other than ``localhost`` counts as reachable from the network: the bind
+    address decides who can reach the mutating endpoints, so err toward asking for a token.
+    """
+    name = host.strip().strip("[]").lower()
+    if name in ("localhost", "localhost.localdomain"):
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False

@@ -1,0 +1,642 @@
+"""The live server's engine: sources -> pipeline -> monitor, and one delta per tick.
+
+Hot path: every source's ``run(sink)`` is an asyncio task; the sink only processes
+(monitor, raw-frame ring, recorder). No message is built per frame. A ticker at
+``delta_hz`` then builds ONE delta from the monitor's dirty flags, serializes it once
+and offers the same text to every WebSocket client; each client has its own bounded
+queue and sender (``canwatch.api.ws``), so a slow client costs the ticker one failed
+``put_nowait``, never a wait.
+
+Clocks: the monitor judges silences on log time only. A replayed log or the demo
+carries its own time in the frames (``monitor.advance(bus)``). A live bus must also
+notice silence while nothing arrives, so its clock is the last frame's timestamp plus
+the monotonic time since that frame arrived: a robot that loses power still raises
+``device_offline`` and ``heartbeat_lost`` on time, in the adapter's time base.
+
+Bandwidth: a device whose only change is its counters (frames, last_seen, rates) is
+sent at most once a second; a status change goes out on the next tick. Buses, the
+match and sources follow the same rule, so ~40 devices at 3,000 frames/s cost a
+client a few KB/s instead of the raw frame rate.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from canwatch import __version__
+from canwatch.api import schemas
+from canwatch.config import Settings
+from canwatch.frame import Frame
+from canwatch.monitor.events import Alarm
+from canwatch.monitor.monitor import Monitor, MonitorSettings
+from canwatch.monitor.state import BusState, DeviceState, IdStats
+from canwatch.pipeline import Pipeline
+from canwatch.record import Recorder, RecordingStore
+from canwatch.report import device_dict, missing_devices
+from canwatch.sources.base import FrameSink, FrameSource, SourceStatus
+from canwatch.spec import load_spec
+
+logger = logging.getLogger(__name__)
+
+COUNTER_INTERVAL = 1.0  # counters-only updates of one object: at most once per second
+FRAMES_INTERVAL = 0.1  # frames messages (cansniffer view): at most 10 per second per client
+SNAPSHOT_EVENTS = 200  # newest events in a snapshot
+MAX_DELTA_EVENTS = 1000  # an event storm in one tick: the rest are in the history (REST)
+NON_LIVE_KINDS = frozenset({"replay", "demo"})  # sources that carry their own clock
+
+
+# ---------------------------------------------------------------- plain-data views
+def bus_dict(bus: BusState, state: str | None = None) -> dict[str, Any]:
+    load = bus.load
+    return {
+        "name": bus.name,
+        "frames": bus.frames,
+        "error_frames": bus.error_frames,
+        "frames_per_s": float(load.frames_per_s),
+        "utilization": round(load.utilization, 4),
+        "utilization_peak": round(load.peak, 4),
+        "bitrate": load.nominal_bitrate,
+        "errors": dict(bus.errors),
+        "state": state or bus.state,
+    }
+
+
+def frame_row(bus: str, stats: IdStats) -> dict[str, Any]:
+    period = stats.median_period()
+    return {
+        "bus": bus,
+        "id": stats.arbitration_id,
+        "extended": stats.is_extended,
+        "dlc": len(stats.last_data),
+        "data": stats.last_data.hex(),
+        "changed": stats.changed_bytes(),
+        "period_ms": round(period * 1000.0, 3) if period else None,
+        "count": stats.frames,
+        "last_t": stats.last_t,
+        "error": stats.is_error,
+        "fd": stats.is_fd,
+    }
+
+
+def raw_frame_dict(frame: Frame) -> dict[str, Any]:
+    return {
+        "t": frame.timestamp,
+        "bus": frame.bus,
+        "id": frame.arbitration_id,
+        "extended": frame.is_extended,
+        "dlc": frame.dlc,
+        "data": frame.data.hex(),
+        "error": frame.is_error,
+        "remote": frame.is_remote,
+        "fd": frame.is_fd,
+        "brs": frame.bitrate_switch,
+    }
+
+
+def is_live_source(source: FrameSource) -> bool:
+    """A live bus has no clock of its own between frames; replay and demo do."""
+    return source.kind not in NON_LIVE_KINDS
+
+
+# ---------------------------------------------------------------- what clients receive
+@dataclass(frozen=True, slots=True)
+class SerializedDelta:
+    """One tick's delta, serialized once; each client splices in its own ``seq``."""
+
+    tick: int
+    head: str  # '{"type":"delta","seq":'
+    body: str  # ',"t":...}'
+
+    def text(self, seq: int) -> str:
+        return f"{self.head}{seq}{self.body}"
+
+
+@dataclass(frozen=True, slots=True)
+class FrameView:
+    """A client's cansniffer subscription: every id of a bus, or the ids of one device."""
+
+    bus: str | None = None
+    device_key: str | None = None
+
+    def as_dict(self) -> dict[str, str]:
+        out: dict[str, str] = {}
+        if self.bus is not None:
+            out["bus"] = self.bus
+        if self.device_key is not None:
+            out["device_key"] = self.device_key
+        return out
+
+
+@dataclass(slots=True)
+class FramesTick:
+    """The ids whose frames changed since the previous frames tick (all subscribers)."""
+
+    changed: list[tuple[str, IdStats]] = field(default_factory=list)
+
+
+class LiveClient(Protocol):
+    """What the runtime needs from a connected client (implemented by the WS layer)."""
+
+    view: FrameView | None
+
+    def on_tick(self, delta: SerializedDelta, frames: FramesTick | None) -> None:
+        """Queue this tick's messages; must never wait."""
+
+
+_DELTA_HEAD = '{"type":"delta","seq":'
+
+
+class LiveRuntime:
+    """Owns the monitor, the pipeline, the sources, the recorder and the live clients."""
+
+    def __init__(
+        self, settings: Settings, sources: Sequence[FrameSource], monitor: Monitor | None = None
+    ) -> None:
+        self.settings = settings
+        self.monitor = monitor if monitor is not None else build_monitor(settings)
+        self.spec = self.monitor.spec
+        self.pipeline = Pipeline(self.monitor)
+        self.sources = list(sources)
+        self.ring: deque[Frame] = deque(maxlen=settings.frame_ring)
+        self.recordings = RecordingStore(settings.record_dir, on_failure=self.recording_failed)
+        self.clients: set[LiveClient] = set()
+        self.tick_count = 0
+        self.started_wall = time.time()
+        self.started_mono = time.monotonic()
+        self.version = __version__
+        # source failure hook: reconnecting live buses is a later issue; it goes here
+        self.on_source_failed: Callable[[FrameSource, BaseException], None] | None = None
+        self._live_clock: dict[str, tuple[float, float]] = {}  # bus -> (last t, arrival mono)
+        self._bus_source: dict[str, FrameSource] = {}  # who delivers each bus
+        self._tasks: dict[FrameSource, asyncio.Task[None]] = {}
+        self._ticker: asyncio.Task[None] | None = None
+        self._sent_devices: dict[str, tuple[str, float]] = {}  # key -> (status, mono sent)
+        self._sent_buses: dict[str, tuple[str, float, int]] = {}  # state, sent, frames
+        self._sent_match: dict[str, tuple[Any, float]] = {}
+        self._sent_sources: tuple[Any, ...] | None = None
+        self._sources_sent_at = -math.inf
+        self._alarms_version = self.monitor.alarms.version
+        self._frames_every = max(1, math.ceil(settings.delta_hz * FRAMES_INTERVAL - 1e-9))
+        self._running = False
+
+    # ------------------------------------------------------------ lifecycle
+    async def start(self) -> None:
+        if self._running:
+            return
+        self._running = True
+        self.started_wall = time.time()
+        self.started_mono = time.monotonic()
+        if self.settings.record:
+            # `serve --record DIR`: a failure to open is a failed recording, not a
+            # failed server (the alarm tells the pit crew)
+            try:
+                self.start_recording()
+            except Exception as exc:
+                self.recording_failed(None, str(exc))
+        for source in self.sources:
+            self._tasks[source] = asyncio.create_task(
+                self._run_source(source), name=f"source:{source.name}"
+            )
+        self._ticker = asyncio.create_task(self._tick_loop(), name="live-ticker")
+
+    async def stop(self) -> None:
+        """Close sources, flush the recording. Safe to call twice."""
+        self._running = False
+        tasks = [t for t in [self._ticker, *self._tasks.values()] if t is not None]
+        for task in tasks:
+            task.cancel()
+        if tasks:
+            await asyncio.gather(*tasks, return_exceptions=True)
+        self._ticker = None
+        self._tasks.clear()
+        for source in self.sources:
+            source.close()
+            if source.status in (
+                SourceStatus.ACTIVE,
+                SourceStatus.CONNECTING,
+                SourceStatus.WAITING,
+            ):
+                source.set_status(SourceStatus.STOPPED)
+        self.recordings.stop()
+
+    @property
+    def sources_done(self) -> bool:
+        """Every source ended (replay finished, or failed)."""
+        return all(t.done() for t in self._tasks.values())
+
+    # ------------------------------------------------------------ hot path
+    def _sink_for(self, source: FrameSource) -> FrameSink:
+        pipeline_feed = self.pipeline.feed
+        ring_extend = self.ring.extend
+        recordings = self.recordings
+        bus_source = self._bus_source
+        live = is_live_source(source)
+        clock = self._live_clock
+        monotonic = time.monotonic
+
+        def sink(batch: Sequence[Frame]) -> None:
+            pipeline_feed(batch)
+            ring_extend(batch)
+            if recordings.active is not None:
+                recordings.write(batch)
+            if live:
+                arrived = monotonic()
+                for bus, t in {f.bus: f.timestamp for f in batch}.items():
+                    clock[bus] = (t, arrived)
+                    if bus not in bus_source:
+                        bus_source[bus] = source
+            else:
+                for bus in {f.bus for f in batch}:
+                    bus_source.setdefault(bus, source)
+
+        return sink
+
+    async def _run_source(self, source: FrameSource) -> None:
+        try:
+            await source.run(self._sink_for(source))
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            # FrameSource.run already set status=error with last_error. The source stays
+            # failed; the others go on.
+            logger.warning("source %s failed: %s", source.name, source.stats.last_error)
+            self._source_failed(source, exc)
+
+    def _source_failed(self, source: FrameSource, exc: BaseException) -> None:
+        buses = sorted(b for b, s in self._bus_source.items() if s is source)
+        bus = buses[0] if buses else source.name
+        self.monitor.events.emit(
+            self.log_now() or 0.0,
+            bus,
+            "source_failed",
+            "critical",
+            f"Source {source.name} ({source.kind}) failed: {source.stats.last_error or exc}",
+            source=source.name,
+        )
+        if self.on_source_failed is not None:
+            self.on_source_failed(source, exc)
+
+    # ------------------------------------------------------------ clocks
+    def bus_now(self, name: str) -> float:
+        """Log time now on one bus (see the module docstring for live buses)."""
+        clock = self._live_clock.get(name)
+        if clock is not None:
+            last_t, arrived = clock
+            return last_t + (time.monotonic() - arrived)
+        bus = self.monitor.buses.get(name)
+        return bus.now if bus is not None and bus.first_t is not None else 0.0
+
+    def log_now(self) -> float | None:
+        names = [b.name for b in self.monitor.buses.values() if b.first_t is not None]
+        return max(self.bus_now(n) for n in names) if names else None
+
+    def _advance_clocks(self) -> None:
+        monitor = self.monitor
+        for name in list(monitor.buses):
+            if name in self._live_clock:
+                monitor.advance(name, self.bus_now(name))
+            else:
+                monitor.advance(name)
+
+    # ------------------------------------------------------------ ticker
+    async def _tick_loop(self) -> None:
+        interval = 1.0 / self.settings.delta_hz
+        next_at = time.monotonic()
+        while True:
+            next_at += interval
+            delay = next_at - time.monotonic()
+            if delay < 0:  # fell behind (a long snapshot, a slow disk): no burst of ticks
+                next_at = time.monotonic()
+                delay = 0.0
+            await asyncio.sleep(delay)
+            try:
+                self.tick()
+            except Exception:
+                logger.exception("live tick failed")
+
+    def tick(self) -> SerializedDelta:
+        """One tick: advance clocks, flush the recorder, build and fan out one delta."""
+        now = time.monotonic()
+        self._advance_clocks()
+        self.recordings.tick()
+        self.tick_count += 1
+        delta = self.build_delta(now)
+        frames: FramesTick | None = None
+        # every k-th tick, k = ceil(delta_hz / 10): the ticker's schedule is drift-free,
+        # so this is at most 10 frames messages per second without jitter skipping ticks
+        if self.tick_count % self._frames_every == 0:
+            frames = self._collect_frames()
+        for client in list(self.clients):
+            client.on_tick(delta, frames)
+        return delta
+
+    def build_delta(self, now: float) -> SerializedDelta:
+        monitor = self.monitor
+        devices = self._changed_devices(now)
+        buses = self._changed_buses(now)
+        match = self._changed_match(now)
+        alarms: list[dict[str, Any]] | None = None
+        if monitor.alarms.version != self._alarms_version:
+            self._alarms_version = monitor.alarms.version
+            alarms = [a.to_dict() for a in monitor.alarms.ordered()]
+        events = [e.to_dict() for e in monitor.events.drain_changed()[-MAX_DELTA_EVENTS:]]
+        sources = self._changed_sources(now)
+        message = schemas.Delta.model_validate(
+            {
+                "seq": 0,
+                "t": self.log_now(),
+                "sources": sources,
+                "buses": buses,
+                "devices": devices,
+                "match": match,
+                "alarms": alarms,
+                "events": events,
+            }
+        )
+        text = message.model_dump_json()
+        # field order is the model's: type, seq, then the rest; splice seq per client
+        assert text.startswith(_DELTA_HEAD + "0,"), text[:40]
+        return SerializedDelta(self.tick_count, _DELTA_HEAD, text[len(_DELTA_HEAD) + 1 :])
+
+    def _changed_devices(self, now: float) -> list[dict[str, Any]]:
+        out = []
+        sent = self._sent_devices
+        for key, device in self.monitor.devices.items():
+            if not device.dirty:
+                continue
+            status = "online" if device.online else "offline"
+            last = sent.get(key)
+            if last is None or last[0] != status or now - last[1] >= COUNTER_INTERVAL:
+                out.append(device_dict(self.monitor, device, live=True))
+                device.dirty = False
+                sent[key] = (status, now)
+        return out
+
+    def _changed_buses(self, now: float) -> list[dict[str, Any]]:
+        out = []
+        sent = self._sent_buses
+        for name, bus in self.monitor.buses.items():
+            state = self.bus_state(bus)
+            last = sent.get(name)
+            state_changed = last is None or last[0] != state
+            # frame counters move without the dirty flag (only load windows and error
+            # frames set it), so compare them too: a replay's last partial second counts
+            counters_moved = bus.dirty or last is None or last[2] != bus.frames
+            due = counters_moved and (last is None or now - last[1] >= COUNTER_INTERVAL)
+            if state_changed or due:
+                out.append(bus_dict(bus, state))
+                bus.dirty = False
+                sent[name] = (state, now, bus.frames)
+        return out
+
+    def _changed_match(self, now: float) -> list[dict[str, Any]]:
+        out = []
+        sent = self._sent_match
+        for name, match in self.monitor.matches.items():
+            if match.latest is None:
+                continue
+            live = match.to_live_dict(self.spec, self.bus_now(name))
+            if live is None:
+                continue
+            # what a pit crew must see at once: the heartbeat's content, and ok <-> lost
+            signature = (match.latest, live["heartbeat_ok"])
+            last = sent.get(name)
+            changed = last is None or last[0] != signature
+            due = match.dirty and (last is None or now - last[1] >= COUNTER_INTERVAL)
+            if changed or due:
+                out.append(live)
+                match.dirty = False
+                sent[name] = (signature, now)
+        return out
+
+    def _changed_sources(self, now: float) -> list[dict[str, Any]] | None:
+        described = self.source_dicts()
+        signature = tuple(
+            (s["name"], s["status"], s["errors"], s["bad_lines"], s["last_error"])
+            for s in described
+        )
+        counters = tuple(s["frames"] for s in described)
+        if self._sent_sources is not None:
+            sent_sig, sent_counters = self._sent_sources
+            if sent_sig == signature and (
+                sent_counters == counters or now - self._sources_sent_at < COUNTER_INTERVAL
+            ):
+                return None
+        self._sent_sources = (signature, counters)
+        self._sources_sent_at = now
+        return described
+
+    def _collect_frames(self) -> FramesTick | None:
+        """Changed ids of every bus, flags cleared, when any client watches frames.
+
+        ``IdStats.changed`` is one flag shared by all clients, so it is read and cleared
+        here once for everyone; each client filters its own view.
+        """
+        if not any(c.view is not None for c in self.clients):
+            return None
+        out = FramesTick()
+        for name, bus in self.monitor.buses.items():
+            for ids in (bus.ids, bus.std_ids):
+                for stats in ids.values():
+                    if stats.changed:
+                        stats.changed = False
+                        out.changed.append((name, stats))
+        return out
+
+    # ------------------------------------------------------------ views (REST + snapshot)
+    def bus_state(self, bus: BusState) -> str:
+        source = self._bus_source.get(bus.name)
+        if source is not None and source.status is SourceStatus.ERROR:
+            return "unknown"  # the adapter is gone: the last state is no longer known
+        return bus.state
+
+    def source_dicts(self) -> list[dict[str, Any]]:
+        return [s.describe() for s in self.sources]
+
+    def bus_dicts(self) -> list[dict[str, Any]]:
+        return [bus_dict(b, self.bus_state(b)) for _, b in sorted(self.monitor.buses.items())]
+
+    def device_dicts(self) -> list[dict[str, Any]]:
+        heard = sorted(
+            self.monitor.devices.values(),
+            key=lambda d: (d.bus, d.device_type, d.manufacturer, d.device_number),
+        )
+        out = [device_dict(self.monitor, d, live=True) for d in heard]
+        out.extend(missing_devices(self.monitor))
+        return out
+
+    def device_by_key(self, key: str) -> dict[str, Any] | None:
+        device: DeviceState | None = self.monitor.devices.get(key)
+        if device is not None:
+            return device_dict(self.monitor, device, live=True)
+        for missing in missing_devices(self.monitor):
+            if missing["key"] == key:
+                return missing
+        return None
+
+    def match_dicts(self) -> list[dict[str, Any]]:
+        out = []
+        for name in sorted(self.monitor.matches):
+            live = self.monitor.matches[name].to_live_dict(self.spec, self.bus_now(name))
+            if live is not None:
+                out.append(live)
+        return out
+
+    def alarm_dicts(self) -> list[dict[str, Any]]:
+        return [a.to_dict() for a in self.monitor.alarms.ordered()]
+
+    def snapshot(self, seq: int) -> schemas.Snapshot:
+        events = list(self.monitor.events.events)[-SNAPSHOT_EVENTS:]
+        return schemas.Snapshot.model_validate(
+            {
+                "seq": seq,
+                "t": self.log_now(),
+                "sources": self.source_dicts(),
+                "buses": self.bus_dicts(),
+                "devices": self.device_dicts(),
+                "match": self.match_dicts(),
+                "alarms": self.alarm_dicts(),
+                "events": [e.to_dict() for e in events],
+            }
+        )
+
+    def hello(self) -> schemas.Hello:
+        return schemas.Hello(
+            version=self.version, spec_revision=self.spec.revision, delta_hz=self.settings.delta_hz
+        )
+
+    def frame_rows(self, view: FrameView, changed: FramesTick | None) -> list[dict[str, Any]]:
+        """Rows of ``view``: all of them (``changed`` None) or those changed this tick."""
+        if changed is None:
+            return [frame_row(bus, s) for bus, s in self._view_ids(view)]
+        if view.device_key is not None:
+            return [
+                frame_row(bus, s)
+                for bus, s in changed.changed
+                if s.device is not None and s.device.key == view.device_key
+            ]
+        return [frame_row(bus, s) for bus, s in changed.changed if bus == view.bus]
+
+    def _view_ids(self, view: FrameView) -> Iterable[tuple[str, IdStats]]:
+        if view.device_key is not None:
+            device = self.monitor.devices.get(view.device_key)
+            if device is not None:
+                for _, stats in sorted(device.apis.items()):
+                    yield device.bus, stats
+            return
+        bus = self.monitor.buses.get(view.bus or "")
+        if bus is not None:
+            for ids in (bus.std_ids, bus.ids):
+                for _, stats in sorted(ids.items()):
+                    yield bus.name, stats
+
+    def recent_frames(self, bus: str | None, arb_id: int | None, limit: int) -> list[Frame]:
+        """Newest ``limit`` frames of the ring matching the filters, oldest first."""
+        out: list[Frame] = []
+        for frame in reversed(self.ring):
+            if bus is not None and frame.bus != bus:
+                continue
+            if arb_id is not None and frame.arbitration_id != arb_id:
+                continue
+            out.append(frame)
+            if len(out) >= limit:
+                break
+        out.reverse()
+        return out
+
+    # ------------------------------------------------------------ recording
+    def start_recording(self) -> Recorder:
+        """Raises :class:`canwatch.record.RecordingError` (already recording / cannot open)."""
+        recorder = self.recordings.start(self.monitor)
+        self.monitor.alarms.clear("recording_failed")
+        return recorder
+
+    def stop_recording(self) -> Recorder | None:
+        return self.recordings.stop()
+
+    def recording_failed(self, recorder: Recorder | None, reason: str) -> None:
+        t = self.log_now() or 0.0
+        buses = sorted(self.monitor.buses)
+        bus = buses[0] if buses else ""
+        message = f"Recording stopped: {reason}" if recorder else f"Recording failed: {reason}"
+        self.monitor.events.emit(
+            t,
+            bus,
+            "recording_failed",
+            "critical",
+            message,
+            recording=recorder.name if recorder else None,
+            frames=recorder.frames if recorder else 0,
+        )
+        # an alarm, not only an event: the crew believes it is recording until told
+        self.monitor.alarms.raise_alarm(
+            Alarm("recording_failed", "recording_failed", "critical", t, bus, message, None, None)
+        )
+
+
+# ---------------------------------------------------------------- building from settings
+class SourceConfigError(Exception):
+    """A source cannot be built from the settings (bad bus spec, missing log)."""
+
+
+def build_monitor(settings: Settings) -> Monitor:
+    """The monitor as ``canwatch analyze`` builds it, from the server settings."""
+    roster = None
+    if settings.roster is not None:
+        from canwatch.monitor.roster import RosterError, load_roster
+
+        try:
+            roster = load_roster(settings.roster)
+        except RosterError as exc:
+            raise SourceConfigError(str(exc)) from None
+    monitor_settings = MonitorSettings(
+        offline_after=settings.offline_after,
+        nominal_bitrate=settings.bitrate,
+        data_bitrate=settings.data_bitrate,
+        bus_load_threshold=settings.load_threshold / 100.0,
+    )
+    return Monitor(load_spec(), monitor_settings, roster)
+
+
+def build_sources(settings: Settings) -> list[FrameSource]:
+    """Sources from the settings; the demo robot when none is given."""
+    sources: list[FrameSource] = []
+    if settings.buses:
+        from canwatch.sources.bus import LiveBusSource, parse_bus_spec
+
+        for text in settings.buses:
+            try:
+                spec = parse_bus_spec(text)
+            except ValueError as exc:
+                raise SourceConfigError(f"bad --bus {text!r}: {exc}") from None
+            sources.append(LiveBusSource(spec))
+    if settings.replay is not None:
+        from canwatch.sources.readers import LogOpenError, open_log
+        from canwatch.sources.replay import ReplaySource
+
+        try:  # open once now, so a missing or unreadable log is a usage error at start
+            open_log(settings.replay, settings.default_bus).close()
+        except LogOpenError as exc:
+            raise SourceConfigError(str(exc)) from None
+        sources.append(
+            ReplaySource(
+                settings.replay,
+                speed=settings.speed,
+                loop=settings.loop,
+                default_bus=settings.default_bus,
+            )
+        )
+    if settings.demo or not sources:
+        from canwatch.sources.demo import DemoSource
+
+        # the demo has no "as fast as possible": speed 0 (replay only) means real time
+        demo_speed = settings.speed if settings.demo and settings.speed > 0 else 1.0
+        sources.append(DemoSource(speed=demo_speed))
+    return sources

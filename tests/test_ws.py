@@ -1,0 +1,439 @@
+"""WebSocket /ws against a real uvicorn server on 127.0.0.1 (a free port), in-process.
+
+Every server message is checked against the pydantic models and the exported JSON
+schema; a small reducer applies snapshot + deltas the way the dashboard does.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import contextlib
+import io
+import json
+import os
+import socket
+import struct
+import time
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import can
+import httpx
+import jsonschema
+import pytest
+import websockets
+from fastapi import FastAPI
+from pydantic import TypeAdapter
+from websockets.asyncio.client import ClientConnection
+
+from canwatch.api.app import create_app
+from canwatch.api.schemas import ServerMessage, protocol_json_schema
+from canwatch.api.server import make_server
+from canwatch.api.ws import WsClient
+from canwatch.config import Settings
+from canwatch.live import LiveRuntime
+from canwatch.sources.bus import LiveBusSource, parse_bus_spec
+from canwatch.sources.demo import DemoSource
+from tests.scenario import HEARTBEAT, heartbeat_payload
+from tests.test_api import SPARK12, SPARK12_STATUS1, replay_settings, wait_until, write_robot_log
+
+SERVER_MESSAGE: TypeAdapter[Any] = TypeAdapter(ServerMessage)
+_SCHEMA = protocol_json_schema()
+_VALIDATORS = {
+    kind: jsonschema.Draft202012Validator({"$defs": _SCHEMA["$defs"], **ref})
+    for kind, ref in _SCHEMA["messages"]["server"].items()
+}
+
+
+def check_message(text: str) -> dict[str, Any]:
+    """A server message, validated by the models and by the exported JSON schema."""
+    SERVER_MESSAGE.validate_json(text)
+    data: dict[str, Any] = json.loads(text)
+    _VALIDATORS[data["type"]].validate(data)
+    return data
+
+
+@contextlib.asynccontextmanager
+async def live_server(app: FastAPI, settings: Settings) -> AsyncIterator[int]:
+    # port 0: a free port picked by the kernel, never a fixed one another server may hold
+    server = make_server(app, settings.model_copy(update={"port": 0}), out=io.StringIO())
+    task = asyncio.create_task(server.serve())
+    await wait_until(lambda: server.started or task.done(), 5.0)
+    assert server.started, "server did not start"
+    try:
+        yield server.bound[0][1]
+    finally:
+        server.should_exit = True
+        await asyncio.wait_for(task, 10.0)
+
+
+def runtime_of(app: FastAPI) -> LiveRuntime:
+    runtime: LiveRuntime = app.state.runtime
+    return runtime
+
+
+class Reducer:
+    """Applies snapshot + deltas like the dashboard: replace by key / name / bus / seq."""
+
+    def __init__(self) -> None:
+        self.seq: int | None = None
+        self.devices: dict[str, dict[str, Any]] = {}
+        self.buses: dict[str, dict[str, Any]] = {}
+        self.match: dict[str, dict[str, Any]] = {}
+        self.sources: dict[str, dict[str, Any]] = {}
+        self.alarms: list[dict[str, Any]] = []
+        self.events: dict[int, dict[str, Any]] = {}
+        self.deltas = 0
+
+    def apply(self, msg: dict[str, Any]) -> None:
+        if msg["type"] == "snapshot":
+            self.seq = msg["seq"]
+            self.devices = {d["key"]: d for d in msg["devices"]}
+            self.buses = {b["name"]: b for b in msg["buses"]}
+            self.match = {m["bus"]: m for m in msg["match"]}
+            self.sources = {s["name"]: s for s in msg["sources"]}
+            self.alarms = msg["alarms"]
+            self.events = {e["seq"]: e for e in msg["events"]}
+        elif msg["type"] == "delta":
+            assert self.seq is not None, "delta before snapshot"
+            assert msg["seq"] == self.seq + 1, "gap in seq"
+            self.seq = msg["seq"]
+            self.deltas += 1
+            self.devices.update({d["key"]: d for d in msg["devices"]})
+            self.buses.update({b["name"]: b for b in msg["buses"]})
+            self.match.update({m["bus"]: m for m in msg["match"]})
+            if "sources" in msg:
+                self.sources = {s["name"]: s for s in msg["sources"]}
+            if msg["alarms"] is not None:
+                self.alarms = msg["alarms"]
+            self.events.update({e["seq"]: e for e in msg["events"]})
+
+
+async def receive(ws: ClientConnection, timeout: float = 5.0) -> dict[str, Any]:
+    text = await asyncio.wait_for(ws.recv(), timeout)
+    assert isinstance(text, str)
+    return check_message(text)
+
+
+async def next_of(ws: ClientConnection, kind: str, timeout: float = 5.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while True:
+        msg = await receive(ws, max(0.05, deadline - time.monotonic()))
+        if msg["type"] == kind:
+            return msg
+
+
+# ---------------------------------------------------------------- snapshot + deltas
+async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    write_robot_log(log)  # 3 s of log time, replayed at 2x
+    settings = replay_settings(tmp_path, log, speed=2.0)
+    app = create_app(settings)
+    runtime = runtime_of(app)
+    async with live_server(app, settings) as port:
+        reducer = Reducer()
+        async with websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws:
+            hello = await receive(ws)
+            assert hello["type"] == "hello" and hello["protocol"] == 1
+            assert hello["delta_hz"] == settings.delta_hz
+            first = await receive(ws)
+            assert first["type"] == "snapshot"
+            reducer.apply(first)
+            ticks_at_snapshot = runtime.tick_count
+            done_at: float | None = None
+            while done_at is None or time.monotonic() - done_at < 1.5:
+                reducer.apply(await receive(ws))
+                if done_at is None and runtime.sources_done:
+                    done_at = time.monotonic()
+            ticks = runtime.tick_count - ticks_at_snapshot
+            async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}") as http:
+                devices = (await http.get("/api/devices")).json()
+                buses = (await http.get("/api/buses")).json()
+                match = (await http.get("/api/match")).json()
+                alarms = (await http.get("/api/alarms")).json()
+                events = (await http.get("/api/events", params={"limit": 10000})).json()
+    # one delta per tick (empty ones too), none lost; at most two still in flight
+    assert ticks - 2 <= reducer.deltas <= ticks + 1, (reducer.deltas, ticks)
+    assert ticks >= 15
+    for d in devices:
+        got = reducer.devices[d["key"]]
+        assert got == d, {k: (got[k], v) for k, v in d.items() if got[k] != v}
+    assert reducer.devices == {d["key"]: d for d in devices}
+    assert sum(d["frames"] for d in devices) > 0
+    assert reducer.buses == {b["name"]: b for b in buses}
+    assert reducer.match == {m["bus"]: m for m in match}
+    assert reducer.alarms == alarms
+    assert reducer.events == {e["seq"]: e for e in events}
+    assert {e["kind"] for e in events} >= {"device_offline", "device_online"}
+    assert reducer.sources["replay:robot.log"]["status"] == "stopped"
+
+
+async def test_live_bus_silence_goes_out_as_status_change(tmp_path: Path) -> None:
+    """python-can virtual bus: the robot stops talking; the live clock notices."""
+    channel = f"canwatch-ws-{time.monotonic_ns()}"
+    settings = Settings(
+        buses=[f"virtual:{channel},name=can_s0"],
+        record_dir=tmp_path,
+        frontend_dist=tmp_path / "none",
+    )
+    app = create_app(settings, sources=[LiveBusSource(parse_bus_spec(settings.buses[0]))])
+    robot = can.Bus(interface="virtual", channel=channel)
+    try:
+        async with (
+            live_server(app, settings) as port,
+            websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws,
+        ):
+            reducer = Reducer()
+            await receive(ws)
+            reducer.apply(await receive(ws))
+            for n in range(30):  # 0.3 s of robot, timestamps from the bus (wall clock)
+                robot.send(can.Message(arbitration_id=HEARTBEAT, data=heartbeat_payload()))
+                robot.send(can.Message(arbitration_id=SPARK12, data=bytes([n]) * 8))
+                await asyncio.sleep(0.01)
+            silent_since = time.monotonic()
+            while "can_s0/2/5/12" not in reducer.devices or (
+                reducer.devices["can_s0/2/5/12"]["status"] != "offline"
+            ):
+                reducer.apply(await receive(ws))
+                assert time.monotonic() - silent_since < 3.0
+            # offline after 0.5 s of silence, sent on the next tick, not a second later
+            assert time.monotonic() - silent_since < 0.5 + 0.4
+            keys = {a["key"] for a in reducer.alarms}
+            assert "device_offline:can_s0/2/5/12" in keys
+            assert "heartbeat_lost:can_s0" in keys
+            assert reducer.match["can_s0"]["heartbeat_ok"] is False
+    finally:
+        robot.shutdown()
+
+
+# ---------------------------------------------------------------- slow clients
+def _raw_ws_connect(port: int) -> socket.socket:
+    """A WebSocket client that completes the handshake and then never reads.
+
+    A tiny receive buffer, so the server's send path fills within a second or two.
+    """
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+    sock.settimeout(5.0)
+    sock.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(
+        (
+            f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+            "Sec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += sock.recv(1)
+    assert head.startswith(b"HTTP/1.1 101"), head
+    return sock
+
+
+def _masked_text_frame(text: str) -> bytes:
+    payload = text.encode()
+    mask = os.urandom(4)
+    assert len(payload) < 126
+    masked = bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+    return struct.pack("!BB", 0x81, 0x80 | len(payload)) + mask + masked
+
+
+def _drain_until_closed(sock: socket.socket, timeout: float) -> bool:
+    """Read everything; True when the server has closed or reset the connection."""
+    sock.settimeout(0.5)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if not sock.recv(65536):
+                return True
+        except TimeoutError:
+            continue
+        except ConnectionResetError:
+            return True
+    return False
+
+
+async def test_a_client_that_never_reads_does_not_slow_the_others(tmp_path: Path) -> None:
+    settings = Settings(
+        demo=True,
+        speed=1.0,
+        ws_queue=4,
+        ws_send_timeout=2.0,
+        record_dir=tmp_path,
+        frontend_dist=tmp_path / "none",
+    )
+    demo = DemoSource(speed=1.0)
+    app = create_app(settings, sources=[demo])
+    runtime = runtime_of(app)
+    async with live_server(app, settings) as port:
+        await wait_until(lambda: demo.stats.frames > 0, 5.0)
+        stuck = await asyncio.to_thread(_raw_ws_connect, port)
+        try:
+            # the big view: every id of the main bus, 10 times a second
+            await asyncio.to_thread(
+                stuck.sendall, _masked_text_frame('{"type":"subscribe","bus":"can_s0"}')
+            )
+            await wait_until(lambda: len(runtime.clients) == 1, 2.0)
+            (slow,) = runtime.clients
+            assert isinstance(slow, WsClient)
+            async with websockets.connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
+                await next_of(ws, "snapshot")
+                frames_before = demo.stats.frames
+                ticks_before = runtime.tick_count
+                started = time.monotonic()
+                deltas = 0
+                seq = None
+                while time.monotonic() - started < 4.0:
+                    msg = await receive(ws)
+                    if msg["type"] == "delta":
+                        assert seq is None or msg["seq"] == seq + 1
+                        seq = msg["seq"]
+                        deltas += 1
+                elapsed = time.monotonic() - started
+                ticks = runtime.tick_count - ticks_before
+                ingested = demo.stats.frames - frames_before
+            # the reading client got every tick's delta while the other stalled, and the
+            # ticker kept (about) its rate; slack for a loaded 2-core CI machine
+            assert deltas >= ticks - 2, (deltas, ticks)
+            assert ticks >= 0.6 * settings.delta_hz * elapsed, (ticks, elapsed)
+            # ingestion kept up: the demo makes ~3,300 frames/s at 1x
+            assert ingested >= 0.6 * 3300 * settings.speed * elapsed, ingested
+            assert slow.overflows > 0  # its queued deltas were dropped, a snapshot owed
+            # stuck longer than ws_send_timeout: disconnected
+            await wait_until(lambda: slow not in runtime.clients, settings.ws_send_timeout + 3)
+            assert slow.stuck
+            assert await asyncio.to_thread(_drain_until_closed, stuck, 5.0)
+        finally:
+            stuck.close()
+
+
+# ---------------------------------------------------------------- client messages
+async def test_bad_client_messages_get_an_error_and_the_connection_stays(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    write_robot_log(log)
+    settings = replay_settings(tmp_path, log)
+    app = create_app(settings)
+    async with (
+        live_server(app, settings) as port,
+        websockets.connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws,
+    ):
+        await next_of(ws, "snapshot")
+        bad: list[str | bytes] = [
+            "this is not json",
+            "[1, 2, 3]",
+            '{"no_type": true}',
+            '{"type": "launch_missiles"}',
+            '{"type": "subscribe", "bus": 5}',
+            '{"type": "subscribe"}',
+            '{"type": "subscribe", "bus": "can_s0", "device_key": "can_s0/2/5/12"}',
+            '{"type": "subscribe", "device_key": "../../etc"}',
+            '{"type": "ping", "extra": 1}',
+            json.dumps({"type": "ping", "pad": "x" * 70_000}),
+            b"\x00\x01binary",
+        ]
+        for message in bad:
+            await ws.send(message)
+            error = await next_of(ws, "error")
+            assert isinstance(error["message"], str) and error["message"]
+        await ws.send('{"type": "ping"}')
+        assert (await next_of(ws, "pong"))["type"] == "pong"
+        await ws.send('{"type": "resync"}')
+        snapshot = await next_of(ws, "snapshot")
+        assert snapshot["devices"]
+
+
+async def test_a_flood_is_closed_with_1008(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    write_robot_log(log)
+    settings = replay_settings(tmp_path, log)
+    app = create_app(settings)
+    async with (
+        live_server(app, settings) as port,
+        websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws,
+    ):
+        await next_of(ws, "snapshot")
+        with pytest.raises(websockets.ConnectionClosed) as closed:
+            for _ in range(500):
+                await ws.send("junk")
+            while True:
+                await asyncio.wait_for(ws.recv(), 5.0)
+        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+
+
+async def test_origin_check(tmp_path: Path) -> None:
+    log = tmp_path / "robot.log"
+    write_robot_log(log)
+    settings = replay_settings(tmp_path, log, allowed_origins=["http://localhost:5173"])
+    app = create_app(settings)
+    async with live_server(app, settings) as port:
+        url = f"ws://127.0.0.1:{port}/ws"
+        with pytest.raises(websockets.InvalidStatus) as rejected:
+            async with websockets.connect(url, origin="http://evil.example"):  # type: ignore[arg-type]
+                pass
+        assert rejected.value.response.status_code == 403
+        for origin in (f"http://127.0.0.1:{port}", "http://localhost:5173", None):
+            async with websockets.connect(url, origin=origin) as ws:  # type: ignore[arg-type]
+                assert (await receive(ws))["type"] == "hello"
+
+
+# ---------------------------------------------------------------- frame subscriptions
+async def test_device_subscription_streams_changed_rows(tmp_path: Path) -> None:
+    channel = f"canwatch-frames-{time.monotonic_ns()}"
+    settings = Settings(
+        buses=[f"virtual:{channel},name=can_s0"],
+        record_dir=tmp_path,
+        frontend_dist=tmp_path / "none",
+        offline_after=30,
+    )
+    app = create_app(settings, sources=[LiveBusSource(parse_bus_spec(settings.buses[0]))])
+    runtime = runtime_of(app)
+    robot = can.Bus(interface="virtual", channel=channel)
+    try:
+        async with (
+            live_server(app, settings) as port,
+            websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws,
+        ):
+            await next_of(ws, "snapshot")
+            for arb in (SPARK12, SPARK12_STATUS1, HEARTBEAT):
+                robot.send(can.Message(arbitration_id=arb, data=bytes(8)))
+            await wait_until(lambda: runtime.monitor.frames == 3, 5.0)
+            await ws.send(json.dumps({"type": "subscribe", "device_key": "can_s0/2/5/12"}))
+            full = await next_of(ws, "frames")
+            assert full["subscription"] == {"device_key": "can_s0/2/5/12"}
+            assert sorted(r["id"] for r in full["rows"]) == sorted([SPARK12, SPARK12_STATUS1])
+
+            started = time.monotonic()
+            frames_messages = 0
+            changed_seen: list[list[int]] = []
+            n = 0
+            while time.monotonic() - started < 2.0:
+                n += 1
+                # byte 0 counts, byte 5 stays: only index 0 changes
+                robot.send(
+                    can.Message(arbitration_id=SPARK12, data=bytes([n % 256, 0, 0, 0, 0, 9, 0, 0]))
+                )
+                robot.send(can.Message(arbitration_id=HEARTBEAT, data=heartbeat_payload()))
+                with contextlib.suppress(TimeoutError):
+                    msg = await receive(ws, timeout=0.01)
+                    if msg["type"] == "frames":
+                        frames_messages += 1
+                        assert {r["id"] for r in msg["rows"]} <= {SPARK12, SPARK12_STATUS1}
+                        changed_seen.extend(r["changed"] for r in msg["rows"] if r["id"] == SPARK12)
+                await asyncio.sleep(0.005)
+            elapsed = time.monotonic() - started
+            assert 5 <= frames_messages <= 10 * elapsed + 1  # at most 10 per second
+            assert changed_seen and changed_seen[-1] == [0]
+
+            await ws.send('{"type": "unsubscribe"}')
+            await ws.send('{"type": "ping"}')
+            await next_of(ws, "pong")
+            robot.send(can.Message(arbitration_id=SPARK12, data=bytes(8)))
+            quiet_until = time.monotonic() + 0.5
+            while time.monotonic() < quiet_until:
+                with contextlib.suppress(TimeoutError):
+                    assert (await receive(ws, timeout=0.1))["type"] != "frames"
+    finally:
+        robot.shutdown()
