@@ -18,7 +18,7 @@ backend-setup: $(STAMP)
 $(STAMP): backend/requirements.lock backend/pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check -r backend/requirements.lock
-	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e backend
+	$(BIN)/python -m pip install -q --disable-pip-version-check --no-deps -e backend
 	touch $@
 
 # npm packages, Debian's chromium (for the browser tests) and frontend/dist
