@@ -163,3 +163,17 @@ def test_demo_log_analyzes(tmp_path: Path) -> None:
         if d["manufacturer"] == 5 and d["device_type"] == 2 and a["api_id"] == 0x2E0
     ]
     assert spark_periods and statistics.median(spark_periods) == pytest.approx(10.0, abs=0.5)
+
+
+def test_export_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "robot.log"
+    write_log(log)
+    out = tmp_path / "robot.asc"
+    assert main(["export", str(log), "--to", "asc", str(out)]) == 0
+    assert out.stat().st_size > 0
+    assert main(["export", str(log), "--to", "asc", str(out)]) == 2  # exists: not replaced
+    assert "canwatch: error:" in capsys.readouterr().err
+    report, _ = run_json(out)
+    # every frame survives; ASC keeps channel numbers only, so the buses come back as can0/can1
+    assert (report["frames"], report["error_frames"]) == (513, 2)
+    assert [b["name"] for b in report["buses"]] == ["can0", "can1"]  # type: ignore[attr-defined]

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import socket
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from canwatch import __version__
 
@@ -21,11 +24,20 @@ class UsageError(Exception):
     """A problem with the user's input: printed as one line, exit code 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line too, not the whole usage block first."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):  # nan passes every comparison below; inf is no setting
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
     return value
@@ -64,9 +76,7 @@ def _add_monitor_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="canwatch", description="Watch the CAN bus of an FRC robot."
-    )
+    parser = _Parser(prog="canwatch", description="Watch the CAN bus of an FRC robot.")
     parser.add_argument("--version", action="version", version=f"canwatch {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -87,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--duration", type=_positive, default=180.0, metavar="S")
     demo.add_argument("--seed", type=int, default=1)
     _add_serve_parser(sub)
+    _add_export_parser(sub)
     return parser
 
 
@@ -138,6 +149,55 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         sys.stdout.write(render_text(report))
+    return 0
+
+
+def _add_export_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    export = sub.add_parser(
+        "export", help="convert a log to wpilog (AdvantageScope), csv, log, asc or blf"
+    )
+    export.add_argument("log", type=Path)
+    export.add_argument(
+        "--to",
+        "--format",
+        "-f",
+        dest="fmt",
+        required=True,
+        choices=("wpilog", "csv", "log", "asc", "blf"),
+    )
+    export.add_argument("out", type=Path, help="output file")
+    export.add_argument(
+        "--bus", dest="default_bus", default="can0", help="bus name for formats without one"
+    )
+    export.add_argument("--force", action="store_true", help="replace existing output files")
+    export.add_argument("--no-signals", dest="signals", action="store_false")
+    export.add_argument("--absolute-time", action="store_true", help="wpilog: epoch microseconds")
+    _add_monitor_options(export)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from canwatch.export import ExportError, export_log
+
+    out = args.out
+    try:
+        stats = export_log(
+            args.log,
+            args.fmt,
+            out,
+            default_bus=args.default_bus,
+            overwrite=args.force,
+            monitor=_monitor(args),
+            signals=args.signals,
+            time_base="absolute" if args.absolute_time else "relative",
+        )
+    except ExportError as exc:
+        raise UsageError(str(exc)) from None
+    if stats.bad_lines:
+        print(f"{args.log}: {stats.bad_lines} bad lines skipped", file=sys.stderr)
+    if stats.read_error:
+        print(f"{args.log}: stopped early: {stats.read_error}", file=sys.stderr)
+    for path in stats.outputs:
+        print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
@@ -235,7 +295,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"])
-        raise UsageError(f"bad setting {where}: {err['msg']}") from None
+        name = str(err["loc"][0]) if err["loc"] else where
+        # name it as the user typed it: a flag or a CANWATCH_* variable
+        flag = f"--{name.replace('_', '-')} / CANWATCH_{name.upper()}"
+        raise UsageError(f"bad setting {where} ({flag}): {err['msg']}") from None
+    _check_listen(settings.host, settings.port)
     try:
         app = create_app(settings)
     except SourceConfigError as exc:
@@ -245,10 +309,22 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return run_server(app, settings)
 
 
+def _check_listen(host: str, port: int) -> None:
+    """Bind the address once before starting, the way uvicorn will, so a typo in --host
+    or a port already taken is one line and exit 2, not a server log line and exit 3."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind((host.strip("[]"), port))
+    except OSError as exc:  # socket.gaierror too: a name that does not resolve
+        raise UsageError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"analyze": cmd_analyze, "demo": cmd_demo, "serve": cmd_serve}
+    commands = {"analyze": cmd_analyze, "demo": cmd_demo, "serve": cmd_serve, "export": cmd_export}
     try:
         return commands[args.command](args)
     except UsageError as exc:
