@@ -213,7 +213,7 @@ def test_long_line_inside_one_chunk_and_across_chunks(tmp_path: Path) -> None:
     long_in_chunk = b"x" * (MAX_LINE_BYTES + 10)
     long_across = b"y" * (5 * 1024 * 1024 + 3)  # spans several read chunks
     path = tmp_path / "long.log"
-    path.write_bytes(b"\n".join([good, long_in_chunk, good, long_across, good]))  # no final \n
+    path.write_bytes(b"\n".join([good, long_in_chunk, good, long_across, good]) + b"\n")
     frames, stats = read_all(path)
     assert len(frames) == 3
     assert [n for n, _ in stats.bad_line_samples] == [2, 4]

@@ -66,7 +66,11 @@ bit by bit loop costs 20-40 us per frame in Python. Here:
   machine (8 states x 65536 words, a 512 KiB bytes object) and CRC-15 (65536 words);
   the CRC's own 15 bits take one more lookup;
 - a bounded two-generation memo keyed on (id, data, DLC, flags) answers the status
-  frames that repeat a payload (FRC devices resend unchanged values for seconds).
+  frames that repeat a payload (FRC devices resend unchanged values for seconds);
+- the monitor's hot path skips frame_bits for *plain* frames (Classical data frames
+  with DLC = length, see "plain frames, fast" below): each id keeps its last payload's
+  count and a function of the payload with its header folded in (unrolled for 8
+  bytes, ~1.5 us), and a never-seen id is stuffed from one integer, no bit loop.
 
 Measured on the dev container (a Xeon where ``x + 1`` takes 22 ns, about 2.5x a
 desktop, shared with other jobs): 0.2-0.4 us/frame for repeated payloads, 4-6 us for
@@ -79,7 +83,9 @@ from __future__ import annotations
 import math
 import struct
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 from canwatch.frame import CAN_EFF_MASK, CAN_SFF_MASK, Frame
@@ -314,8 +320,181 @@ def _compute(
         return _fd(_header(extended, False, True, brs, arb_id, code), brs, code, payload)
     payload = data[:8]
     # DLC 9..15 with 8 bytes (len8_dlc) is a legal Classical frame: keep the code
-    code = dlc if len(payload) == 8 and 8 < dlc <= 15 else len(payload)
-    return _classic(_header(extended, False, False, False, arb_id, code), payload), 0
+    if len(payload) == 8 and 8 < dlc <= 15:
+        return _classic(_header(extended, False, False, False, arb_id, dlc), payload), 0
+    return plain_bits(arb_id, extended, payload), 0  # the DLC field says len(payload)
+
+
+# ---------------------------------------------------------------- plain frames, fast
+# A *plain* frame is a Classical CAN data frame (not FD, not remote, not an error
+# frame) whose DLC is its payload length, 0..8: every frame of an FRC robot but the
+# rare odd one. The monitor's hot path counts those through the functions below
+# instead of :func:`frame_bits` (which stays the exact reference for every frame):
+#
+# - the header is built as one integer and stuffed 16 bits per step like the payload
+#   (no bit loop, no memo), so a frame of a never-seen id costs a few table lookups;
+# - :func:`plain_bits_function` builds, once per (id, payload length), a function of
+#   the payload alone with the header's stuffing state and CRC already folded in; for
+#   8 bytes it is unrolled (four 16-bit steps) on a table whose entries are
+#   pre-shifted (stuff count << 24 | state << 16), so each step is one lookup, one
+#   mask and one add.
+#
+# CRC-15 starts from 0, so leading zero bits leave it at 0: a chunk narrower than 16
+# bits goes through the 16-bit CRC table as is.
+
+# stuff tables for the first chunk of a plain frame: its bit count mod 16 is 3 or 11
+# (base id, 19 + 8n bits) or 7 or 15 (extended id, 39 + 8n bits)
+_STUFF3 = _stuff_table(3)
+_STUFF11 = _widen(_STUFF3, 3, _STUFF8, 8)
+_FIRST_CHUNK = {3: _STUFF3, 7: _STUFF7, 11: _STUFF11, 15: _STUFF15}
+_STATE_16 = 0x70000  # the state field of a _STUFF16_SHIFTED entry, already << 16
+_STUFF16_SHIFTED: list[int] = list(
+    map([(e & 7) << 16 | (e >> 3) << 24 for e in range(256)].__getitem__, _STUFF16)
+)
+_UNPACK_8 = struct.Struct(">HHHH").unpack
+_EXTENDED_HEADER_BITS = 39  # SOF, id 11, SRR, IDE, id 18, RTR, r1, r0, DLC 4
+_BASE_HEADER_BITS = 19  # SOF, id 11, RTR, IDE, r0, DLC 4
+
+
+def _plain_header(arb_id: int, extended: bool, dlc: int) -> tuple[int, int]:
+    """SOF .. DLC of a plain frame as (value, bit count); SOF (0) is the top bit."""
+    if extended:
+        value = (arb_id >> 18 & 0x7FF) << 27 | 0b11 << 25 | (arb_id & 0x3FFFF) << 7 | dlc
+        return value, _EXTENDED_HEADER_BITS  # SRR=1 IDE=1, then RTR=0 r1=0 r0=0
+    return (arb_id & CAN_SFF_MASK) << 7 | dlc, _BASE_HEADER_BITS  # RTR=0 IDE=0 r0=0
+
+
+def _stuff_crc(value: int, width: int) -> tuple[int, int, int]:
+    """Stuff and CRC ``width`` bits (MSB first, width % 16 in 3/7/11/15) from SOF.
+
+    Returns (stuffing state, stuff bits, CRC-15 register) after the last bit.
+    """
+    first = width & 15
+    shift = width - first
+    chunk = value >> shift
+    e = _FIRST_CHUNK[first][_START << first | chunk]
+    state, stuff, crc = e & 7, e >> 3, _CRC15_WORD[chunk]
+    stuff16, crc16 = _STUFF16, _CRC15_WORD
+    while shift:
+        shift -= 16
+        word = value >> shift & 0xFFFF
+        e = stuff16[state << 16 | word]
+        state = e & 7
+        stuff += e >> 3
+        crc = crc16[crc << 1 ^ word]
+    return state, stuff, crc
+
+
+def plain_bits(arb_id: int, extended: bool, data: bytes) -> int:
+    """Bits on the wire of a plain frame (see above); no memo, for ids seen once."""
+    n = len(data)
+    if n == 8 and extended:
+        return _plain_extended8(arb_id, data)
+    value, width = _plain_header(arb_id, extended, n)
+    state, stuff, crc = _stuff_crc(value << 8 * n | int.from_bytes(data), width + 8 * n)
+    # the CRC's own 15 bits are stuffed too, a stuff bit after the last one included
+    stuff += _STUFF15[state << 15 | crc] >> 3
+    return width + 8 * n + 15 + stuff + _CLASSIC_TRAILER
+
+
+def _plain8(state16: int, crc2: int, fixed: int, data: bytes) -> int:
+    """8-byte payload after a header that left stuffing state16 >> 16 and CRC crc2 >> 1.
+
+    ``fixed`` is every bit but the payload's and the CRC's stuff bits. Four unrolled
+    16-bit steps; the stuff counts add up in the entries' top bits (at most 4 per step,
+    and the state fields, at most 7 each, stay below bit 24).
+    """
+    w0: int
+    w1: int
+    w2: int
+    w3: int
+    w0, w1, w2, w3 = _UNPACK_8(data)
+    table = _STUFF16_SHIFTED
+    e = table[state16 | w0]
+    acc = e
+    e = table[e & _STATE_16 | w1]
+    acc += e
+    e = table[e & _STATE_16 | w2]
+    acc += e
+    e = table[e & _STATE_16 | w3]
+    acc += e
+    crc16 = _CRC15_WORD
+    crc = crc16[crc16[crc16[crc16[crc2 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
+    return fixed + (acc >> 24) + (_STUFF15[(e & _STATE_16) >> 1 | crc] >> 3)
+
+
+# _STUFF7 with _STUFF16_SHIFTED's entry layout, for an extended header's first 7 bits
+_STUFF7_SHIFTED: list[int] = [(e & 7) << 16 | (e >> 3) << 24 for e in _STUFF7]
+# every bit of an extended 8-byte frame but the stuff bits: header, data, CRC, trailer
+_EXTENDED8_FIXED = _EXTENDED_HEADER_BITS + 64 + 15 + _CLASSIC_TRAILER
+
+
+def _plain_extended8(arb_id: int, data: bytes) -> int:
+    """:func:`plain_bits` of an extended id with 8 bytes (a bus of random ids), unrolled.
+
+    The 103 bits SOF .. data are 7 + 6 x 16: the header's top 7 bits, two header
+    words (see _plain_header), four payload words; then the CRC's own 15 bits.
+    """
+    w0: int
+    w1: int
+    w2: int
+    w3: int
+    w0, w1, w2, w3 = _UNPACK_8(data)
+    header = (arb_id >> 18 & 0x7FF) << 27 | 0b11 << 25 | (arb_id & 0x3FFFF) << 7 | 8
+    h0 = header >> 32
+    h1 = header >> 16 & 0xFFFF
+    h2 = header & 0xFFFF
+    table = _STUFF16_SHIFTED
+    e = _STUFF7_SHIFTED[_START << 7 | h0]
+    acc = e
+    e = table[e & _STATE_16 | h1]
+    acc += e
+    e = table[e & _STATE_16 | h2]
+    acc += e
+    e = table[e & _STATE_16 | w0]
+    acc += e
+    e = table[e & _STATE_16 | w1]
+    acc += e
+    e = table[e & _STATE_16 | w2]
+    acc += e
+    e = table[e & _STATE_16 | w3]
+    acc += e
+    c = _CRC15_WORD
+    crc = c[c[c[c[c[c[c[h0] << 1 ^ h1] << 1 ^ h2] << 1 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
+    return _EXTENDED8_FIXED + (acc >> 24) + (_STUFF15[(e & _STATE_16) >> 1 | crc] >> 3)
+
+
+def _plain_short(state: int, crc: int, fixed: int, data: bytes) -> int:
+    """A payload of 0..7 bytes after the header (``fixed`` as for :func:`_plain8`)."""
+    stuff = 0
+    stuff16, crc16 = _STUFF16, _CRC15_WORD
+    n = len(data)
+    for word in _WORDS[n].unpack_from(data):
+        e = stuff16[state << 16 | word]
+        state = e & 7
+        stuff += e >> 3
+        crc = crc16[crc << 1 ^ word]
+    if n & 1:
+        byte = data[-1]
+        e = _STUFF8[state << 8 | byte]
+        state = e & 7
+        stuff += e >> 3
+        crc = (_CRC15[(crc >> 7 ^ byte) & 0xFF] ^ crc << 8) & 0x7FFF
+    return fixed + stuff + (_STUFF15[state << 15 | crc] >> 3)
+
+
+def plain_bits_function(arb_id: int, extended: bool, length: int) -> Callable[[bytes], int]:
+    """``f(data)`` = bits on the wire of the plain frame (arb_id, data), len(data) == length.
+
+    Built once per id and payload length (the monitor keeps it in the id's IdStats);
+    the call does only the payload's work. ``length`` must be 0..8.
+    """
+    value, width = _plain_header(arb_id, extended, length)
+    state, stuff, crc = _stuff_crc(value, width)
+    fixed = width + 8 * length + 15 + stuff + _CLASSIC_TRAILER
+    if length == 8:
+        return partial(_plain8, state << 16, crc << 1, fixed)
+    return partial(_plain_short, state, crc, fixed)
 
 
 # Memo of whole frames, two generations: hits come from `_recent`, or from `_older`
@@ -396,17 +575,24 @@ class BusLoadMeter:
     time when no frame comes, so a silent bus still closes its windows (at 0 %). Both
     return the windows that just closed. Timestamps that go backwards (or are not
     finite) are counted into the current window: they cannot reopen a closed one.
+
+    Fast path for callers that count many frames (the monitor): ``add(t, n, d)`` is
+    exactly ``if not t < meter.window_end: meter.advance(t)`` followed by adding ``n``
+    and ``d`` to the public sums ``nominal_bits`` / ``data_bits`` of the open window
+    and 1 to ``frames`` (when n or d is not 0). ``window_end`` is the end of the open
+    window (-inf before any time), so a frame inside it needs no call at all.
     """
 
     __slots__ = (
-        "_data_bits",
         "_data_rate",
-        "_frames",
         "_history",
         "_last",
-        "_nominal_bits",
         "_nominal_rate",
         "_window",
+        "data_bits",
+        "frames",
+        "nominal_bits",
+        "window_end",
     )
 
     def __init__(
@@ -423,10 +609,11 @@ class BusLoadMeter:
         self._history: deque[LoadWindow] = deque(maxlen=history)
         self._last: LoadWindow | None = None
         self._window: int | None = None  # k of the open window; None before any time
-        # integer bit sums, so N frames of b bits give exactly N*b/bitrate
-        self._nominal_bits = 0
-        self._data_bits = 0
-        self._frames = 0
+        self.window_end = -math.inf  # k + 1 as a float: t < window_end is in the window
+        # the open window's integer bit sums, so N frames of b bits give exactly N*b/bitrate
+        self.nominal_bits = 0
+        self.data_bits = 0
+        self.frames = 0
 
     @property
     def nominal_bitrate(self) -> int:
@@ -444,9 +631,9 @@ class BusLoadMeter:
         """
         closed = self._roll(timestamp)
         if nominal_bits or data_bits:
-            self._nominal_bits += nominal_bits
-            self._data_bits += data_bits
-            self._frames += 1
+            self.nominal_bits += nominal_bits
+            self.data_bits += data_bits
+            self.frames += 1
         return closed
 
     def add_frame(self, frame: Frame) -> list[LoadWindow]:
@@ -469,6 +656,7 @@ class BusLoadMeter:
         open_k = self._window
         if open_k is None:
             self._window = k
+            self.window_end = float(k + 1)
             return []
         if k <= open_k:  # same window, or time went backwards
             return []
@@ -480,12 +668,15 @@ class BusLoadMeter:
         for j in range(k - gap, k):
             closed.append(self._close(j))
         self._window = k
+        # float(k + 1) may round for |k| >= 2**53; either way no float t is misjudged
+        # (rounded down: such t take the slow path, whose answer is always right)
+        self.window_end = float(k + 1)
         return closed
 
     def _close(self, k: int) -> LoadWindow:
-        raw = self._nominal_bits / self._nominal_rate + self._data_bits / self._data_rate
-        window = LoadWindow(float(k), min(raw, 1.0), self._frames, raw > 1.0)
-        self._nominal_bits = self._data_bits = self._frames = 0
+        raw = self.nominal_bits / self._nominal_rate + self.data_bits / self._data_rate
+        window = LoadWindow(float(k), min(raw, 1.0), self.frames, raw > 1.0)
+        self.nominal_bits = self.data_bits = self.frames = 0
         self._history.append(window)
         self._last = window
         return window

@@ -20,7 +20,13 @@ from canwatch.decode.can_id import FrcId, decode_id, is_nonconforming
 from canwatch.decode.errors import decode_error_frame
 from canwatch.decode.heartbeat import HEARTBEAT_ID, Heartbeat, HeartbeatError, decode_heartbeat
 from canwatch.frame import Frame
-from canwatch.monitor.busload import BusLoadMeter, LoadWindow, frame_bits
+from canwatch.monitor.busload import (
+    BusLoadMeter,
+    LoadWindow,
+    frame_bits,
+    plain_bits,
+    plain_bits_function,
+)
 from canwatch.monitor.events import ActiveAlarms, Alarm, DeviceRef, EventLog, MatchContext, Severity
 from canwatch.monitor.match import BusMatch
 from canwatch.monitor.state import BusState, DeviceState, IdStats
@@ -35,6 +41,7 @@ DUPLICATE_PERIOD = 0.015  # a single roboRIO sends every 20 ms
 MISSING_AFTER = 2.0  # roster devices must be heard within 2 s of traffic starting
 SCAN_INTERVAL = 0.010  # advance() scans a bus at most every 10 ms of log time
 THRESHOLD_REFRESH = 32  # recompute a device's offline threshold every N of its frames
+HEARTBEAT_MEMO = 1024  # decoded heartbeat payloads kept (one new payload a second)
 
 
 @dataclass(slots=True)
@@ -47,6 +54,43 @@ class MonitorSettings:
     max_ids_per_bus: int = 4096
     max_devices: int = 4096
     keep_heartbeat_samples: bool = True
+
+
+def _count_bits(load: BusLoadMeter, frame: Frame) -> None:
+    """BusLoadMeter.add's sums for a frame without a usable IdStats cache.
+
+    A plain frame (busload.py) is counted directly: these are the ids over the cap,
+    where a bus of random ids would only churn frame_bits' memo. Anything else goes
+    through the exact, memoised frame_bits.
+    """
+    payload = frame.data
+    if len(payload) == frame.dlc <= 8 and not (frame.is_fd or frame.is_remote or frame.is_error):
+        load.nominal_bits += plain_bits(frame.arbitration_id, frame.is_extended, payload)
+        load.frames += 1
+        return
+    nominal, data = frame_bits(frame)
+    if nominal or data:
+        load.nominal_bits += nominal
+        load.data_bits += data
+        load.frames += 1
+
+
+def _plain_bits(stats: IdStats, frame: Frame) -> int:
+    """Bits of a Classical data frame the id's bits_function does not fit.
+
+    A plain frame of a new payload length gets a new bits_function for that length
+    (then cached with its count); anything else (a DLC that is not the payload length,
+    more than 8 bytes) is counted by frame_bits.
+    """
+    data = frame.data
+    n = len(data)
+    if frame.dlc != n or n > 8:
+        return frame_bits(frame)[0]
+    stats.bits_function = plain_bits_function(frame.arbitration_id, frame.is_extended, n)
+    stats.bits_length = n
+    stats.bits_data = data
+    stats.bits = stats.bits_function(data)
+    return stats.bits
 
 
 class Monitor:
@@ -72,6 +116,7 @@ class Monitor:
         self.end: float | None = None
         self.devices_dropped = 0
         self._hb_layout = spec.heartbeat_layouts[0]
+        self._hb_decoded: dict[bytes, Heartbeat] = {}  # payload -> decoded, bounded
         self._nonconforming_seen: set[tuple[str, int]] = set()
         self._roster_checked: set[str] = set()
         self._unexpected_seen: set[str] = set()
@@ -79,46 +124,107 @@ class Monitor:
 
     # ------------------------------------------------------------------ hot path
     def process(self, frames: Sequence[Frame]) -> None:
+        """Per frame, in order: the bus's clock, its load windows, error frames, the
+        id's counters and bits on the wire, the device's silence check, heartbeats.
+
+        The common case is handled inline, without method calls (each would cost as
+        much as the rest of the frame): a frame inside the open load window, of a known
+        id whose bit count is cached or cheap (see busload's plain frames), from an
+        online device that breaks no silence. Anything else goes to the methods that
+        hold the full logic (_device_frame, _count_bits, _plain_bits, ...).
+        """
         buses = self.buses
         for frame in frames:
             bus = buses.get(frame.bus)
+            t = frame.timestamp
             if bus is None:
                 bus = self._new_bus(frame.bus)
-            t = frame.timestamp
+                bus.first_t = t  # a bus is created by its first frame
             if t < bus.now:
                 bus.backwards += 1
             else:
                 bus.now = t
-            if bus.first_t is None:
-                bus.first_t = t
             bus.frames += 1
-            nominal_bits, data_bits = frame_bits(frame)
-            closed = bus.load.add(t, nominal_bits, data_bits)
-            if closed:
-                self._windows_closed(bus, closed)
+            load = bus.load
+            if not t < load.window_end:  # BusLoadMeter.add's roll, only when it can close
+                closed = load.advance(t)
+                if closed:
+                    self._windows_closed(bus, closed)
             if frame.is_error:
-                self._error_frame(bus, frame)
+                self._error_frame(bus, frame)  # no bits on the wire (see busload)
                 continue
             if bus.state == "bus_off":
                 # traffic again after bus-off: the controller recovered
                 self._bus_recovered(bus, t)
+            arb = frame.arbitration_id
             ids = bus.ids if frame.is_extended else bus.std_ids
-            stats = ids.get(frame.arbitration_id)
+            stats = ids.get(arb)
             if stats is None:
                 stats = self._new_id(bus, frame, ids)
                 if stats is None:
+                    _count_bits(load, frame)  # not kept, but it was on the wire
                     continue
-            stats.add(t, frame.data)
+            data = frame.data
+
+            # Bits on the wire (BusLoadMeter.add's sums). A plain frame (busload.py)
+            # repeating the id's last counted payload reuses its count; a new payload
+            # of the usual length costs one call of the id's bits_function.
+            if frame.is_fd or frame.is_remote:
+                _count_bits(load, frame)
+            else:
+                dlc = frame.dlc
+                if data == stats.bits_data and dlc == stats.bits_length:
+                    load.nominal_bits += stats.bits
+                elif dlc == stats.bits_length == len(data):
+                    bits = stats.bits_function(data)
+                    stats.bits = bits
+                    stats.bits_data = data
+                    load.nominal_bits += bits
+                else:
+                    load.nominal_bits += _plain_bits(stats, frame)
+                load.frames += 1
+
+            # IdStats.add, inlined
+            if stats.frames:
+                dt = t - stats.last_t
+                if dt >= 0.0:
+                    stats.intervals.append(dt)
+                    stats.last_t = t
+            else:
+                stats.first_t = stats.last_t = t
+            stats.frames += 1
+            if data != stats.last_data:
+                stats.prev_data = stats.last_data
+                stats.last_data = data
+            stats.changed = True
+
             device = stats.device
             if device is not None:
-                self._device_frame(device, t)
-                if frame.arbitration_id == HEARTBEAT_ID:
-                    self._heartbeat(bus, t, frame.data)
-            elif frame.is_extended and frame.arbitration_id >> 16 == 0:
+                # Fast path of _device_frame: online, and this frame ends no silence
+                # longer than the threshold, so there is nothing to report; count it.
+                last = device.last_seen
+                if (
+                    device.online
+                    and last is not None
+                    and not (t - last > device.threshold and device.judged)
+                ):
+                    if t >= last:
+                        device.last_seen = t
+                    n = device.frames + 1
+                    device.frames = n
+                    device.dirty = True
+                    if n == device.refresh_at:
+                        self._refresh_threshold(device)
+                else:
+                    self._device_frame(device, t)
+                if arb == HEARTBEAT_ID:
+                    self._heartbeat(bus, t, data)
+            elif frame.is_extended and arb >> 16 == 0:
                 self._broadcast(bus, frame)  # type 0, manufacturer 0
         self.frames += len(frames)
 
     def _device_frame(self, device: DeviceState, t: float) -> None:
+        """A frame of ``device`` at ``t``: first heard, back online, or just counted."""
         last = device.last_seen
         if last is None:
             device.first_seen = t
@@ -136,7 +242,7 @@ class Monitor:
             device.last_seen = t
         device.frames += 1
         device.dirty = True
-        if device.frames % THRESHOLD_REFRESH == 0 or device.frames < THRESHOLD_REFRESH:
+        if device.frames == device.refresh_at:
             self._refresh_threshold(device)
 
     # ------------------------------------------------------------------ creation
@@ -184,10 +290,35 @@ class Monitor:
         return device
 
     def _refresh_threshold(self, device: DeviceState) -> None:
-        periods = [p for s in device.apis.values() if (p := s.median_period()) is not None]
-        if periods:
+        """threshold = max(offline_after, 3 x the shortest median period of its ids).
+
+        Runs at the device's frames 1..31 and then every THRESHOLD_REFRESH-th. Each
+        median is a sort, so the id that set the threshold last time is tried first:
+        if 3 x its period is within offline_after, the max is offline_after whatever
+        the other ids' periods are, and they need no sort.
+        """
+        n = device.frames
+        device.refresh_at = (
+            n + 1 if n < THRESHOLD_REFRESH - 1 else (n // THRESHOLD_REFRESH + 1) * THRESHOLD_REFRESH
+        )
+        floor = self.settings.offline_after
+        first = device.threshold_api
+        if first is not None:
+            p = first.median_period()
+            if p is not None and 3.0 * p <= floor:
+                device.judged = True
+                device.threshold = floor
+                return
+        best: IdStats | None = None
+        shortest = 0.0
+        for stats in device.apis.values():
+            p = stats.median_period()
+            if p is not None and (best is None or p < shortest):
+                best, shortest = stats, p
+        if best is not None:
+            device.threshold_api = best
             device.judged = True
-            device.threshold = max(self.settings.offline_after, 3.0 * min(periods))
+            device.threshold = max(floor, 3.0 * shortest)
 
     # ------------------------------------------------------------------ time
     def advance(self, bus_name: str, now: float | None = None) -> None:
@@ -419,11 +550,21 @@ class Monitor:
         match = self.matches.get(bus.name)
         if match is None:
             match = self.matches[bus.name] = BusMatch(bus.name)
-        try:
-            hb = decode_heartbeat(data, self._hb_layout)
-        except HeartbeatError:
-            match.bad_frames += 1
-            return
+        # Decoded once per distinct payload: a robot resends the same heartbeat for a
+        # second at a time (the match time ticks in seconds). A Heartbeat is frozen,
+        # so every repeat shares the object; `hb is prev` below marks such a repeat,
+        # for which note(), record_sample() and the mode check are known no-ops.
+        key = data if type(data) is bytes else bytes(data)
+        hb = self._hb_decoded.get(key)
+        if hb is None:
+            try:
+                hb = decode_heartbeat(data, self._hb_layout)
+            except HeartbeatError:
+                match.bad_frames += 1
+                return
+            if len(self._hb_decoded) >= HEARTBEAT_MEMO:
+                self._hb_decoded.clear()
+            self._hb_decoded[key] = hb
         prev = match.latest
         if prev is not None:
             gap = t - match.latest_t
@@ -432,13 +573,14 @@ class Monitor:
         match.frames += 1
         match.latest = hb
         match.latest_t = t
-        match.note(t, hb)
+        if hb is not prev:  # else note() finds hb equal to its last change
+            match.note(t, hb)
         match.dirty = True
         if match.lost:
             match.lost = False
             self.alarms.clear(f"heartbeat_lost:{bus.name}")
             self._emit(t, bus.name, "heartbeat_restored", "info", "Heartbeat restored")
-        if prev is not None and prev.mode != hb.mode:
+        if prev is not None and hb is not prev and prev.mode != hb.mode:
             self._emit(
                 t,
                 bus.name,
@@ -449,7 +591,8 @@ class Monitor:
             )
         self._watchdog(match, t, hb)
         self._duplicate(bus, match, t, hb)
-        match.record_sample(t, hb, self.settings.keep_heartbeat_samples)
+        if hb is not prev:  # else record_sample() finds hb equal to its last sample
+            match.record_sample(t, hb, self.settings.keep_heartbeat_samples)
 
     def _heartbeat_lost(self, match: BusMatch) -> None:
         match.lost = True
@@ -466,7 +609,6 @@ class Monitor:
         )
 
     def _watchdog(self, match: BusMatch, t: float, hb: Heartbeat) -> None:
-        key = f"watchdog_off_while_enabled:{match.bus}"
         if hb.enabled and not hb.watchdog:
             if match.watchdog_off_since is None:
                 match.watchdog_off_since = t
@@ -478,26 +620,29 @@ class Monitor:
                     "watchdog_off_while_enabled",
                     "warning",
                     "Robot enabled but system watchdog off: actuators are disabled",
-                    alarm_key=key,
+                    alarm_key=f"watchdog_off_while_enabled:{match.bus}",
                 )
         else:
             match.watchdog_off_since = None
             if match.watchdog_alarm:
                 match.watchdog_alarm = False
-                self.alarms.clear(key)
+                self.alarms.clear(f"watchdog_off_while_enabled:{match.bus}")
 
     def _duplicate(self, bus: BusState, match: BusMatch, t: float, hb: Heartbeat) -> None:
         recent = match.recent
-        identity = (
-            hb.enabled,
-            hb.autonomous,
-            hb.test,
-            hb.match_number,
-            hb.hour,
-            hb.minute,
-            hb.red_alliance,
-        )
-        if len(recent) >= 2:
+        if len(recent) >= 2 and hb is recent[-1]:
+            # the same heartbeat again (the decode memo shares it): identity == idb below
+            match.flips = max(0, match.flips - 1)
+        elif len(recent) >= 2:
+            identity = (
+                hb.enabled,
+                hb.autonomous,
+                hb.test,
+                hb.match_number,
+                hb.hour,
+                hb.minute,
+                hb.red_alliance,
+            )
             a, b = recent[-2], recent[-1]
             ida = (
                 a.enabled,
@@ -525,10 +670,19 @@ class Monitor:
         if len(recent) > 4:
             del recent[0]
         stats = bus.ids.get(HEARTBEAT_ID)
-        period = stats.median_period() if stats is not None and stats.frames >= 10 else None
+        period: float | None = None
+        # The median is never below the shortest interval, so the sort is needed only
+        # when some interval is short (min() is a third of the cost of the median).
+        if (
+            stats is not None
+            and stats.frames >= 10
+            and stats.intervals
+            and min(stats.intervals) < DUPLICATE_PERIOD
+        ):
+            period = stats.median_period()
         too_fast = period is not None and period < DUPLICATE_PERIOD
-        key = f"heartbeat_duplicate:{bus.name}"
         if not match.duplicate and (too_fast or match.flips >= 3):
+            key = f"heartbeat_duplicate:{bus.name}"
             match.duplicate = True
             why = (
                 f"median period {period * 1000:.1f} ms"
@@ -545,7 +699,7 @@ class Monitor:
             )
         elif match.duplicate and not too_fast and match.flips == 0:
             match.duplicate = False
-            self.alarms.clear(key)
+            self.alarms.clear(f"heartbeat_duplicate:{bus.name}")
 
     # ------------------------------------------------------------------ bus health
     def _error_frame(self, bus: BusState, frame: Frame) -> None:

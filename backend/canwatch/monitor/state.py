@@ -8,6 +8,8 @@ is capped, so garbage traffic cannot grow memory without limit.
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from canwatch.decode.can_id import FrcId
@@ -16,12 +18,24 @@ from canwatch.monitor.busload import BusLoadMeter
 INTERVAL_RING = 128  # recent inter-frame intervals kept per id for the median period
 
 
+def _nothing_cached(data: bytes) -> int:
+    """IdStats.bits_function until one is built (bits_length -1 keeps it uncalled)."""
+    raise AssertionError("no bits_function yet")
+
+
 class IdStats:
-    """Counters of one arbitration id on one bus."""
+    """Counters of one arbitration id on one bus.
+
+    ``Monitor.process`` does what :meth:`add` does inline (a method call per frame
+    costs real time there); a change to one must be made to the other.
+    """
 
     __slots__ = (
-        "_pos",
         "arbitration_id",
+        "bits",
+        "bits_data",
+        "bits_function",
+        "bits_length",
         "changed",
         "device",
         "fields",
@@ -55,21 +69,23 @@ class IdStats:
         self.last_t = t
         self.last_data = b""
         self.prev_data = b""
-        self.intervals: list[float] = []
-        self._pos = 0
+        # the ring of recent intervals: a deque drops the oldest itself
+        self.intervals: deque[float] = deque(maxlen=INTERVAL_RING)
         self.changed = True  # dirty flag for the live frame view
+        # Bus-load cache of the monitor's hot path, for plain frames (busload.py):
+        # bits_function(data) counts a payload of bits_length bytes; bits is the count
+        # for the payload bits_data (bits_length == -1: nothing cached yet).
+        self.bits_function: Callable[[bytes], int] = _nothing_cached
+        self.bits_length = -1
+        self.bits_data = b""
+        self.bits = 0
 
     def add(self, t: float, data: bytes) -> None:
-        """Hot path: one frame of this id."""
+        """One frame of this id (the monitor inlines this; see the class docstring)."""
         if self.frames:
             dt = t - self.last_t
             if dt >= 0.0:
-                iv = self.intervals
-                if len(iv) < INTERVAL_RING:
-                    iv.append(dt)
-                else:
-                    iv[self._pos] = dt
-                    self._pos = (self._pos + 1) % INTERVAL_RING
+                self.intervals.append(dt)
                 self.last_t = t
         else:
             self.first_t = self.last_t = t
@@ -116,7 +132,9 @@ class DeviceState:
         "manufacturer",
         "online",
         "outages",
+        "refresh_at",
         "threshold",
+        "threshold_api",
     )
 
     def __init__(
@@ -138,6 +156,11 @@ class DeviceState:
         # judged only once a period is known: after one frame we cannot tell a
         # once-a-second device from a dead one
         self.judged = False
+        # the offline threshold is recomputed when frames reaches refresh_at (frames
+        # 1..31, then every 32nd), starting with threshold_api, the id whose median
+        # period set it last time (see Monitor._refresh_threshold)
+        self.refresh_at = 1
+        self.threshold_api: IdStats | None = None
         self.frames_at_window = 0
         self.frames_per_s = 0.0
         self.dirty = True

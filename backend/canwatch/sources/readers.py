@@ -23,6 +23,7 @@ Formats without a channel (CSV, SQLite) use ``default_bus``.
 from __future__ import annotations
 
 import binascii
+import dataclasses
 import gzip
 import io
 import logging
@@ -30,8 +31,9 @@ import os
 import sqlite3
 import stat
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO, Final, TextIO, cast
@@ -53,6 +55,10 @@ MAX_BAD_LINE_SAMPLES: Final = 20
 #: A candump line is under 200 bytes even for a 64-byte CAN FD frame; anything longer
 #: than this is junk and is skipped without holding it in memory.
 MAX_LINE_BYTES: Final = 4096
+
+#: Distinct interface names one candump log may use (a robot has a handful of buses);
+#: lines naming more are bad lines.
+MAX_BUSES_PER_LOG: Final = 64
 
 _CHUNK_BYTES: Final = 1 << 20
 _GZIP_MAGIC: Final = b"\x1f\x8b"
@@ -79,6 +85,30 @@ _DIRECTIONS: Final = frozenset((b"R", b"T", b"r", b"t"))  # python-can's writer 
 # Stands in for a line longer than MAX_LINE_BYTES; compared by identity, so it must not
 # be one of CPython's shared empty/one-byte bytes objects.
 _LONG_LINE: Final = bytes(bytearray(b"\x00long line\x00"))
+# Stands in for a last line without a newline (see _line_blocks); same rules.
+_CUT_LINE: Final = bytes(bytearray(b"\x00cut line\x00"))
+CUT_LINE_REASON: Final = "no newline at the end of the file: last line cut short, skipped"
+
+
+#: Frames per list from :meth:`LogReader.batches` for readers without a faster path.
+BATCH_FRAMES: Final = 1024
+
+# The candump fast path builds Frames field by field (see CandumpLogReader._blocks);
+# a field added to Frame must be set there too, so a mismatch fails at import.
+_FRAME_FIELDS: Final = (
+    "timestamp",
+    "bus",
+    "arbitration_id",
+    "data",
+    "is_extended",
+    "is_error",
+    "is_remote",
+    "is_fd",
+    "bitrate_switch",
+    "dlc",
+)
+if tuple(f.name for f in dataclasses.fields(Frame)) != _FRAME_FIELDS:  # pragma: no cover
+    raise ImportError("canwatch.frame.Frame changed: update CandumpLogReader._blocks")
 
 
 class LogOpenError(Exception):
@@ -91,8 +121,8 @@ class LogReadStats:
 
     ``truncated`` means the file ended in damage (cut short, corrupt block, I/O error):
     every frame before it was delivered and ``error`` says what stopped the reader.
-    While a candump log is being read, ``frames`` advances a block (1 MB) at a time;
-    it is exact once iteration ends.
+    While a candump log is being read, ``frames`` advances a block (up to
+    BATCH_FRAMES lines) at a time; it is exact once iteration ends.
     """
 
     frames: int = 0
@@ -126,14 +156,35 @@ class LogReader(ABC):
         self._started = False
 
     def __iter__(self) -> Iterator[Frame]:
+        self._start()
+        return self._frames()
+
+    def batches(self) -> Iterator[list[Frame]]:
+        """The same frames as iteration, as lists of consecutive frames (any length).
+
+        For bulk consumers (``canwatch analyze``): the candump reader hands over a
+        block of up to BATCH_FRAMES lines at a time, which saves a generator step per
+        frame. A reader
+        is read once, by either ``iter()`` or ``batches()``. ``stats`` may run up to a
+        block ahead of the frames delivered; with ``iter()`` it never runs ahead.
+        """
+        self._start()
+        return self._batches()
+
+    def _start(self) -> None:
         if self._started:
             raise RuntimeError(f"{self.path.name} was already read; open it again")
         self._started = True
-        return self._frames()
 
     @abstractmethod
     def _frames(self) -> Iterator[Frame]:
         """Yield frames; record damage in ``self.stats`` instead of raising."""
+
+    def _batches(self) -> Iterator[list[Frame]]:
+        """Lists of up to BATCH_FRAMES frames from ``_frames`` (override to go faster)."""
+        frames = self._frames()
+        while batch := list(islice(frames, BATCH_FRAMES)):
+            yield batch
 
     @abstractmethod
     def close(self) -> None:
@@ -232,8 +283,43 @@ class CandumpLogReader(LogReader):
             file.close()
 
     def _frames(self) -> Iterator[Frame]:
-        # One frame per yield rather than lists of frames: frames that die young keep
-        # the cyclic GC cheap, and at these rates that matters more than yield cost.
+        # Frame by frame, bad lines recorded where they were in the file, so a consumer
+        # reading stats while iterating (a paced replay) never sees them early.
+        stats = self.stats
+        blocks = self._blocks()
+        try:
+            for frames, bad_lines in blocks:
+                delivered = 0  # published per block (and when iteration stops early)
+                try:
+                    for index, line_number, reason in bad_lines:
+                        for frame in frames[delivered:index]:
+                            delivered += 1
+                            yield frame
+                        stats.add_bad_line(line_number, reason)
+                    for frame in frames[delivered:]:
+                        delivered += 1
+                        yield frame
+                finally:
+                    stats.frames += delivered
+        finally:
+            blocks.close()
+
+    def _batches(self) -> Iterator[list[Frame]]:
+        stats = self.stats
+        blocks = self._blocks()
+        try:
+            for frames, bad_lines in blocks:
+                for _, line_number, reason in bad_lines:
+                    stats.add_bad_line(line_number, reason)
+                stats.frames += len(frames)
+                if frames:
+                    yield frames
+        finally:
+            blocks.close()
+
+    def _blocks(self) -> Generator[tuple[list[Frame], list[tuple[int, int, str]]], None, None]:
+        """Per block of the file: its frames, and its bad lines as (number of frames
+        before it in the block, line number, reason). Damage is recorded in stats."""
         file = self._file
         if file is None:
             return
@@ -241,83 +327,96 @@ class CandumpLogReader(LogReader):
         ids: dict[bytes, tuple[int, bool, bool]] = {}
         buses: dict[bytes, str] = {}
         unhexlify = binascii.unhexlify
-        make_frame = Frame
+        new_frame = Frame.__new__
         line_number = 0
-        frames = 0  # of the current block
         try:
-            for lines in _line_blocks(file):
-                for line in lines:
-                    line_number += 1
-                    parts = line.split()
-                    # Fast path, inlined because it runs a million times per log: a
-                    # classic frame whose id and bus tokens were already validated by
-                    # _parse_candump_fields (only valid tokens enter the caches). Any
-                    # doubt falls through to that function, which has the full grammar
-                    # and the reasons; tests check both paths agree.
-                    if len(parts) == 3:
-                        stamp, bus_token, body = parts
-                        id_token, hash_mark, payload = body.partition(b"#")
-                        ident = ids.get(id_token)
-                        bus = buses.get(bus_token)
-                        if (
-                            ident is not None
-                            and bus is not None
-                            and hash_mark
-                            and stamp[0] == 40  # "("
-                            and stamp[-1] == 41  # ")"
-                        ):
-                            try:
-                                timestamp = float(stamp[1:-1])
-                                if payload[:1] == b"#":
-                                    brs = _FD_FAST_FLAGS.get(payload[1:2])
-                                    data = unhexlify(payload[2:])
-                                    if (
-                                        brs is not None
-                                        and len(data) in _CANFD_LENGTHS
-                                        and -1e15 < timestamp < 1e15
-                                    ):
-                                        frames += 1
-                                        yield make_frame(
-                                            timestamp,
-                                            bus,
-                                            ident[0],
-                                            data,
-                                            ident[1],
-                                            ident[2],
-                                            False,
-                                            True,
-                                            brs,
-                                        )
-                                        continue
-                                else:
-                                    data = unhexlify(payload)
-                                    if len(data) <= 8 and -1e15 < timestamp < 1e15:
-                                        frames += 1
-                                        yield make_frame(
-                                            timestamp, bus, ident[0], data, ident[1], ident[2]
-                                        )
-                                        continue
-                            except ValueError:  # binascii.Error too: remote, junk
-                                pass
-                    elif not parts:
-                        continue  # blank lines are not bad
-                    try:
-                        frame = _parse_candump_fields(parts, ids, buses)
-                    except _BadLine as bad:
-                        if bad.reason is not None:
-                            stats.add_bad_line(line_number, _bad_line_reason(line, bad.reason))
-                        continue
-                    frames += 1
-                    yield frame
-                # Published per megabyte block: a store per line costs real time here.
-                stats.frames += frames
-                frames = 0
+            for chunk_lines in _line_blocks(file):
+                # A block is at most BATCH_FRAMES lines: its frames, consumed before the
+                # next block is parsed, die young, which keeps the cyclic GC cheap.
+                for start in range(0, len(chunk_lines), BATCH_FRAMES):
+                    frames: list[Frame] = []
+                    bad_lines: list[tuple[int, int, str]] = []
+                    append = frames.append
+                    for line in chunk_lines[start : start + BATCH_FRAMES]:
+                        line_number += 1
+                        parts = line.split()
+                        # Fast path, inlined because it runs a million times per log: a
+                        # classic frame whose id and bus tokens were already validated by
+                        # _parse_candump_fields (only valid tokens enter the caches). Any
+                        # doubt falls through to that function, which has the full grammar
+                        # and the reasons; tests check both paths agree.
+                        if len(parts) == 3:
+                            stamp, bus_token, body = parts
+                            id_token, hash_mark, payload = body.partition(b"#")
+                            ident = ids.get(id_token)
+                            bus = buses.get(bus_token)
+                            if (
+                                ident is not None
+                                and bus is not None
+                                and hash_mark
+                                and stamp[0] == 40  # "("
+                                and stamp[-1] == 41  # ")"
+                            ):
+                                try:
+                                    timestamp = float(stamp[1:-1])
+                                    if payload[:1] == b"#":
+                                        brs = _FD_FAST_FLAGS.get(payload[1:2])
+                                        data = unhexlify(payload[2:])
+                                        if (
+                                            brs is not None
+                                            and len(data) in _CANFD_LENGTHS
+                                            and -1e15 < timestamp < 1e15
+                                        ):
+                                            append(
+                                                Frame(
+                                                    timestamp,
+                                                    bus,
+                                                    ident[0],
+                                                    data,
+                                                    ident[1],
+                                                    ident[2],
+                                                    False,
+                                                    True,
+                                                    brs,
+                                                )
+                                            )
+                                            continue
+                                    else:
+                                        data = unhexlify(payload)
+                                        if len(data) <= 8 and -1e15 < timestamp < 1e15:
+                                            # Frame(timestamp, bus, id, data, ext, err) without
+                                            # the dataclass __init__ (a third of the cost of
+                                            # a line): every field set, as the _FRAME_FIELDS check
+                                            # makes sure at import.
+                                            frame = new_frame(Frame)
+                                            frame.timestamp = timestamp
+                                            frame.bus = bus
+                                            frame.arbitration_id = ident[0]
+                                            frame.data = data
+                                            frame.is_extended = ident[1]
+                                            frame.is_error = ident[2]
+                                            frame.is_remote = False
+                                            frame.is_fd = False
+                                            frame.bitrate_switch = False
+                                            frame.dlc = len(data)
+                                            append(frame)
+                                            continue
+                                except ValueError:  # binascii.Error too: remote, junk
+                                    pass
+                        elif not parts:
+                            continue  # blank lines are not bad
+                        try:
+                            append(_parse_candump_fields(parts, ids, buses))
+                        except _BadLine as bad:
+                            if bad.reason is not None:
+                                reason = _bad_line_reason(line, bad.reason)
+                                bad_lines.append((len(frames), line_number, reason))
+                    yield frames, bad_lines
         except (OSError, EOFError, ValueError) as exc:
             # I/O error or damaged gzip stream (zlib.error, BadGzipFile, EOFError on a
             # cut .gz): keep what was read.
             stats.mark_truncated(f"after line {line_number}: {_describe_exception(exc)}")
         finally:
-            stats.frames += frames
             self.close()
 
 
@@ -330,6 +429,8 @@ class _BadLine(Exception):
 
 
 def _bad_line_reason(line: bytes, reason: str) -> str:
+    if line is _CUT_LINE:
+        return CUT_LINE_REASON
     if line is _LONG_LINE or len(line) > MAX_LINE_BYTES:
         return f"line longer than {MAX_LINE_BYTES} bytes"
     return reason
@@ -364,8 +465,11 @@ def _line_blocks(file: io.BufferedIOBase) -> Iterator[list[bytes]]:
             in_long_line = True
         if lines:
             yield lines
-    if tail:
-        yield [tail]
+    if tail.strip():
+        # No newline at the end: the writer was cut off mid-line (power loss, disk
+        # full, a partial copy), and a cut line can still parse, as a frame with
+        # fewer data bytes than were sent. Writers end every line, so skip it, counted.
+        yield [_CUT_LINE]
 
 
 def parse_candump_line(line: str | bytes) -> Frame:
@@ -407,9 +511,12 @@ def _parse_candump_fields(
 
     bus = buses.get(bus_token)
     if bus is None:
+        if len(buses) >= MAX_BUSES_PER_LOG:
+            # every name becomes a bus with its own state in the monitor: a damaged
+            # or hostile log must not create them without bound
+            raise _BadLine(f"more than {MAX_BUSES_PER_LOG} interface names in one log")
         bus = _check_bus_name(bus_token)
-        if len(buses) < _MAX_CACHED_TOKENS:
-            buses[bus_token] = bus
+        buses[bus_token] = bus
 
     sep = body.find(b"#")
     if sep < 0:
@@ -553,16 +660,16 @@ def frame_from_message(msg: can.Message, bus: str) -> Frame:
         arbitration_id &= CAN_SFF_MASK
     data = bytes(msg.data) if msg.data is not None else b""
     return Frame(
-        timestamp=float(msg.timestamp),
-        bus=bus,
-        arbitration_id=arbitration_id,
-        data=data,
-        is_extended=bool(msg.is_extended_id),
-        is_error=is_error,
-        is_remote=bool(msg.is_remote_frame),
-        is_fd=bool(msg.is_fd),
-        bitrate_switch=bool(msg.bitrate_switch),
-        dlc=int(msg.dlc),
+        float(msg.timestamp),
+        bus,
+        arbitration_id,
+        data,
+        bool(msg.is_extended_id),
+        is_error,
+        bool(msg.is_remote_frame),
+        bool(msg.is_fd),
+        bool(msg.bitrate_switch),
+        int(msg.dlc),
     )
 
 
@@ -598,7 +705,7 @@ class PythonCanLogReader(LogReader):
             except Exception as exc:
                 binary.close()
                 raise LogOpenError(f"{path}: bad BLF header ({_describe_exception(exc)})") from None
-        text = _open_text(path, self.gzipped)
+        text = cast(TextIO, _CompleteLines(_open_text(path, self.gzipped)))
         if suffix == ".asc":
             # Absolute (wall-clock) times from the "Begin Triggerblock" date, so ASC
             # frames line up with logs of other formats; relative if that fails.
@@ -639,6 +746,9 @@ class PythonCanLogReader(LogReader):
                     return
             if not stats.truncated:
                 self._check_blf_complete()
+            cut = getattr(self._reader, "file", None)
+            if isinstance(cut, _CompleteLines) and cut.cut_line is not None:
+                stats.add_bad_line(cut.cut_line, CUT_LINE_REASON)
         finally:
             self.close()
 
@@ -681,6 +791,35 @@ class PythonCanLogReader(LogReader):
 
 
 _BLF_HEADER_ONLY_SIZE: Final = 144  # python-can writes this size until the log is closed
+
+
+class _CompleteLines:
+    """The lines of a text log that end in a newline, for python-can's text readers.
+
+    A last line without one was cut off mid-write, and python-can's ASC and TRC readers
+    turn such a line into a frame with fewer data bytes than were sent, silently. It is
+    withheld here and reported as a bad line (``cut_line`` is its number).
+    """
+
+    def __init__(self, text: TextIO) -> None:
+        self._text = text
+        self._lines = 0
+        self.cut_line: int | None = None
+
+    def __iter__(self) -> _CompleteLines:
+        return self
+
+    def __next__(self) -> str:
+        line = next(self._text)
+        self._lines += 1
+        if line.endswith("\n"):
+            return line
+        if line.strip():
+            self.cut_line = self._lines
+        raise StopIteration
+
+    def close(self) -> None:
+        self._text.close()
 
 
 def _open_text(path: Path, gzipped: bool) -> TextIO:
