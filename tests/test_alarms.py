@@ -75,7 +75,7 @@ def test_device_dropout_offline_and_online_with_outage() -> None:
     device = monitor.devices["can0/2/5/12"]
     assert device.outages == 1 and device.longest_outage == pytest.approx(3.5 - last)
     assert (
-        "Motor Controller 12 offline" in offline[0].message and "Q42 teleop" in offline[0].message
+        "SPARK (fw 25+) 12 offline" in offline[0].message and "Q42 teleop" in offline[0].message
     )
 
 
@@ -269,3 +269,26 @@ def test_events_do_not_depend_on_batching(batch: int) -> None:
     ]
     got = [(e.kind, e.t, e.message) for e in run(frames, batch=batch).events.sorted_by_time()]
     assert got == reference and len(reference) >= 5
+
+
+def test_frame_gaps_while_the_device_keeps_talking() -> None:
+    # SPARK status 0 (10 ms in the spec) stops for 200 ms while its status 1 goes on
+    status0 = periodic(SPARK_12, 0.0, 1.0, 0.010) + periodic(SPARK_12, 1.2, 2.0, 0.010)
+    status2 = periodic(frc_id(2, 5, 0x2E2, 12), 0.005, 2.0, 0.020)
+    monitor = run(merged(status0, status2))
+    gaps = [e for e in monitor.events.events if e.kind == "frame_gaps"]
+    assert len(gaps) == 1 and gaps[0].t == pytest.approx(1.2)
+    assert gaps[0].fields["api_id"] == 0x2E0 and gaps[0].fields["gap_ms"] == pytest.approx(210.0)
+    assert "device_offline" not in [e.kind for e in monitor.events.events]
+
+
+def test_frame_too_fast_means_a_duplicate_device_number() -> None:
+    # two SPARKs both set to 12: status 0 arrives every 5 ms instead of 10
+    a = periodic(SPARK_12, 0.0, 2.0, 0.010)
+    b = periodic(SPARK_12, 0.005, 2.0, 0.010)
+    monitor = run(merged(a, b))
+    fast = [e for e in monitor.events.events if e.kind == "frame_too_fast"]
+    assert len(fast) == 1 and fast[0].fields["expected_ms"] == pytest.approx(10.0)
+    assert fast[0].fields["period_ms"] == pytest.approx(5.0)
+    single = run(a)
+    assert not [e for e in single.events.events if e.kind == "frame_too_fast"]

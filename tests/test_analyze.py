@@ -177,3 +177,18 @@ def test_export_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     # every frame survives; ASC keeps channel numbers only, so the buses come back as can0/can1
     assert (report["frames"], report["error_frames"]) == (513, 2)
     assert [b["name"] for b in report["buses"]] == ["can0", "can1"]  # type: ignore[attr-defined]
+
+
+def test_signals_and_model_in_the_report(tmp_path: Path) -> None:
+    # the real PDP frame from the facts file: 12.8 V, 20.9 C
+    lines = [f"({1000 + n * 0.025:.6f}) can0 08041480#00000000" "00FFB056" for n in range(40)]
+    log = tmp_path / "pdp.log"
+    log.write_text("\n".join(lines) + "\n")
+    report, _ = run_json(log)
+    (pdp,) = report["devices"]  # type: ignore[misc]
+    assert pdp["model"] == "PDP"
+    (api,) = pdp["apis"]
+    assert api["api_id"] == 0x052
+    assert api["signals"]["voltage"] == pytest.approx(0xB0 * 0.05 + 4.0)  # 12.8
+    assert api["signals"]["temperature"] == pytest.approx(0x56 * 1.0325 - 67.856, abs=1e-3)
+    assert api["units"]["voltage"] == "V"

@@ -14,15 +14,31 @@ def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1000.0, 3)
 
 
-def api_dict(stats: IdStats, live: bool) -> dict[str, Any]:
+def api_dict(
+    monitor: Monitor, device: DeviceState, stats: IdStats, model: str | None, live: bool
+) -> dict[str, Any]:
     period = stats.median_period()
     f = stats.fields
+    api_id = f.api_id if f else 0
+    specs = monitor.frame_specs
+    # decoded lazily from the latest payload: the hot path never decodes signals
+    signals = {
+        name: round(value, 6) if isinstance(value, float) else value  # no float noise in JSON
+        for name, value in specs.decode(
+            device.device_type, device.manufacturer, api_id, stats.last_data, model
+        ).items()
+    }
     out: dict[str, Any] = {
-        "api_id": f.api_id if f else 0,
+        "api_id": api_id,
         "api_class": f.api_class if f else 0,
         "api_index": f.api_index if f else 0,
         "frames": stats.frames,
         "period_ms": _ms(period),
+        "signals": signals,
+        "units": specs.units(device.device_type, device.manufacturer, api_id, model)
+        if signals
+        else {},
+        "expected_period_ms": _ms(stats.expected_period),
     }
     if live:
         out["rate_hz"] = round(1.0 / period, 3) if period else None
@@ -35,13 +51,7 @@ def api_dict(stats: IdStats, live: bool) -> dict[str, Any]:
 def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> dict[str, Any]:
     spec = monitor.spec
     ref = monitor.device_ref(device)
-    entry = (
-        monitor.roster.lookup(
-            device.bus, device.device_type, device.manufacturer, device.device_number
-        )
-        if monitor.roster
-        else None
-    )
+    model = monitor.device_model(device)
     out: dict[str, Any] = {
         "key": device.key,
         "bus": device.bus,
@@ -51,13 +61,13 @@ def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> di
         "manufacturer_name": spec.manufacturer_name(device.manufacturer),
         "device_number": device.device_number,
         "name": ref.name,
-        "model": entry.model if entry else None,
+        "model": model,
         "frames": device.frames,
         "first_seen": device.first_seen,
         "last_seen": device.last_seen,
         "outages": device.outages,
         "longest_outage_ms": _ms(device.longest_outage) if device.outages else None,
-        "apis": [api_dict(s, live) for _, s in sorted(device.apis.items())],
+        "apis": [api_dict(monitor, device, s, model, live) for _, s in sorted(device.apis.items())],
     }
     if live:
         out["status"] = "online" if device.online else "offline"

@@ -42,6 +42,8 @@ EventKind = Literal[
     "bus_load_high",
     "bus_load_normal",
     "source_failed",
+    "source_lost",
+    "source_restored",
     "recording_failed",
 ]
 #: Every event kind the server emits (the monitor's, plus the server's own);
@@ -82,6 +84,13 @@ class DeviceApi(_Model):
     last_data: str = Field(description="payload of the latest frame, lower-case hex")
     last_t: float
     arbitration_id: int = Field(description="the full 29-bit id (addition to protocol v1)")
+    signals: dict[str, float | int | bool | str] = Field(
+        default_factory=dict, description="latest decoded values by signal name (frame specs)"
+    )
+    units: dict[str, str] = Field(default_factory=dict, description="unit by signal name")
+    expected_period_ms: float | None = Field(
+        default=None, description="the frame spec's default period, when known"
+    )
 
 
 class Device(_Model):

@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 from canwatch.decode.can_id import FrcId, decode_id, is_nonconforming
 from canwatch.decode.errors import decode_error_frame
 from canwatch.decode.heartbeat import HEARTBEAT_ID, Heartbeat, HeartbeatError, decode_heartbeat
+from canwatch.decode.model import guess_model
+from canwatch.decode.signals import FrameSpecRegistry, load_frame_specs
 from canwatch.frame import Frame
 from canwatch.monitor.busload import (
     BusLoadMeter,
@@ -41,6 +43,8 @@ DUPLICATE_PERIOD = 0.015  # a single roboRIO sends every 20 ms
 MISSING_AFTER = 2.0  # roster devices must be heard within 2 s of traffic starting
 SCAN_INTERVAL = 0.010  # advance() scans a bus at most every 10 ms of log time
 THRESHOLD_REFRESH = 32  # recompute a device's offline threshold every N of its frames
+GAP_PERIODS = 5.0  # frame_gaps: an id silent for more than 5 of its spec periods
+TOO_FAST_RATIO = 0.6  # frame_too_fast: median period under 60 % of the spec's
 HEARTBEAT_MEMO = 1024  # decoded heartbeat payloads kept (one new payload a second)
 
 
@@ -101,10 +105,13 @@ class Monitor:
         spec: SpecTables,
         settings: MonitorSettings | None = None,
         roster: Roster | None = None,
+        frame_specs: FrameSpecRegistry | None = None,
     ) -> None:
         self.spec = spec
         self.settings = settings or MonitorSettings()
         self.roster = roster
+        # payload layouts and spec periods; the built-in specs unless given
+        self.frame_specs = frame_specs if frame_specs is not None else load_frame_specs()
         self.buses: dict[str, BusState] = {}
         self.devices: dict[str, DeviceState] = {}
         self.matches: dict[str, BusMatch] = {}
@@ -190,8 +197,11 @@ class Monitor:
                 if dt >= 0.0:
                     stats.intervals.append(dt)
                     stats.last_t = t
+                    if dt > stats.gap_limit:  # inf unless the spec gives a period
+                        self._frame_gap(bus, stats, t, dt)
             else:
                 stats.first_t = stats.last_t = t
+                stats.last_data = stats.prev_data = data  # the baseline payload
             stats.frames += 1
             if data != stats.last_data:
                 stats.prev_data = stats.last_data
@@ -271,6 +281,13 @@ class Monitor:
                 self._nonconforming(bus.name, frame, fields)
         stats = IdStats(arb, frame.is_extended, fields, device, frame.timestamp)
         stats.is_fd = frame.is_fd
+        if device is not None and fields is not None:
+            period = self.frame_specs.period_range_ms(
+                fields.device_type, fields.manufacturer, fields.api_id
+            )
+            if period is not None:
+                stats.expected_period = period[0] / 1000.0
+                stats.gap_limit = GAP_PERIODS * period[1] / 1000.0
         ids[arb] = stats
         if device is not None:
             device.apis[fields.api_id if fields else 0] = stats
@@ -298,6 +315,7 @@ class Monitor:
         the other ids' periods are, and they need no sort.
         """
         n = device.frames
+        self._check_too_fast(device)
         device.refresh_at = (
             n + 1 if n < THRESHOLD_REFRESH - 1 else (n // THRESHOLD_REFRESH + 1) * THRESHOLD_REFRESH
         )
@@ -319,6 +337,54 @@ class Monitor:
             device.threshold_api = best
             device.judged = True
             device.threshold = max(floor, 3.0 * shortest)
+
+    def _check_too_fast(self, device: DeviceState) -> None:
+        """frame_too_fast: an id's median period about half its spec period or less,
+        the sign of two devices answering to one id (a duplicate device number)."""
+        for stats in device.apis.values():
+            expected = stats.expected_period
+            if expected is None or stats.too_fast or len(stats.intervals) < 16:
+                continue
+            period = stats.median_period()
+            if period is not None and period < TOO_FAST_RATIO * expected:
+                stats.too_fast = True
+                ref = self.device_ref(device)
+                api = stats.fields.api_id if stats.fields else 0
+                self._emit(
+                    stats.last_t,
+                    device.bus,
+                    "frame_too_fast",
+                    "warning",
+                    f"{self.device_label(ref)} api 0x{api:03X} every {period * 1000:.1f} ms, "
+                    f"spec {expected * 1000:.0f} ms: duplicate device number?",
+                    ref,
+                    api_id=api,
+                    period_ms=round(period * 1000.0, 3),
+                    expected_ms=round(expected * 1000.0, 3),
+                )
+
+    def _frame_gap(self, bus: BusState, stats: IdStats, t: float, gap: float) -> None:
+        """frame_gaps: one id silent for more than GAP_PERIODS periods while its device
+        kept talking (receive drops on a loaded bus), not a whole-device outage."""
+        device = stats.device
+        if device is None or device.last_seen is None:
+            return
+        if device.judged and t - device.last_seen > device.threshold:
+            return  # the device itself was silent: device_offline says it
+        ref = self.device_ref(device)
+        api = stats.fields.api_id if stats.fields else 0
+        self._emit(
+            t,
+            bus.name,
+            "frame_gaps",
+            "warning",
+            f"{self.device_label(ref)} api 0x{api:03X} missing for {gap * 1000:.0f} ms "
+            "while the device kept talking",
+            ref,
+            fold_key=f"frame_gaps:{device.key}:{api}",
+            api_id=api,
+            gap_ms=round(gap * 1000.0, 1),
+        )
 
     # ------------------------------------------------------------------ time
     def advance(self, bus_name: str, now: float | None = None) -> None:
@@ -369,16 +435,35 @@ class Monitor:
             entry.name if entry else None,
         )
 
-    def device_label(self, device: DeviceState | DeviceRef) -> str:
-        ref = device if isinstance(device, DeviceRef) else self.device_ref(device)
-        if ref.name:
-            return (
-                f"{ref.name} ({self.spec.manufacturer_name(ref.manufacturer)} {ref.device_number})"
+    def device_model(self, device: DeviceState) -> str | None:
+        """The roster's model, else a guess from the apis it sends (e.g. "SPARK (fw 25+)")."""
+        entry = (
+            self.roster.lookup(
+                device.bus, device.device_type, device.manufacturer, device.device_number
             )
-        return (
-            f"{self.spec.manufacturer_name(ref.manufacturer)} "
+            if self.roster
+            else None
+        )
+        if entry is not None and entry.model:
+            return entry.model
+        return guess_model(device.device_type, device.manufacturer, device.apis.keys())
+
+    def device_label(self, device: DeviceState | DeviceRef) -> str:
+        """How a person names it: "Left drive leader (SPARK (fw 25+) 12)", "PDH 1",
+        or by manufacturer and type when nothing better is known."""
+        if isinstance(device, DeviceRef):
+            ref = device
+            state = self.devices.get(ref.key)
+        else:
+            ref, state = self.device_ref(device), device
+        model = self.device_model(state) if state is not None else None
+        what = (
+            f"{model} {ref.device_number}"
+            if model
+            else f"{self.spec.manufacturer_name(ref.manufacturer)} "
             f"{self.spec.device_type_name(ref.device_type)} {ref.device_number}"
         )
+        return f"{ref.name} ({what})" if ref.name else what
 
     def match_context(self, bus: str, t: float | None = None) -> MatchContext | None:
         """Match context on ``bus`` at log time ``t`` (default: the latest heartbeat)."""

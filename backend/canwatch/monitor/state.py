@@ -38,9 +38,11 @@ class IdStats:
         "bits_length",
         "changed",
         "device",
+        "expected_period",
         "fields",
         "first_t",
         "frames",
+        "gap_limit",
         "intervals",
         "is_error",
         "is_extended",
@@ -48,6 +50,7 @@ class IdStats:
         "last_data",
         "last_t",
         "prev_data",
+        "too_fast",
     )
 
     def __init__(
@@ -76,6 +79,10 @@ class IdStats:
         # bits_function(data) counts a payload of bits_length bytes; bits is the count
         # for the payload bits_data (bits_length == -1: nothing cached yet).
         self.bits_function: Callable[[bytes], int] = _nothing_cached
+        # period checks against the frame spec (None / inf: no spec, no check)
+        self.expected_period: float | None = None
+        self.gap_limit = float("inf")
+        self.too_fast = False
         self.bits_length = -1
         self.bits_data = b""
         self.bits = 0
@@ -89,6 +96,8 @@ class IdStats:
                 self.last_t = t
         else:
             self.first_t = self.last_t = t
+            # the first payload is the baseline: later frames highlight what changed
+            self.last_data = self.prev_data = data
         self.frames += 1
         if data != self.last_data:
             self.prev_data = self.last_data

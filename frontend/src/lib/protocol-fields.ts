@@ -32,7 +32,7 @@ const DEVICE_REF = ['bus', 'device_type', 'manufacturer', 'device_number', 'name
 const MATCH_CONTEXT = ['mode', 'match_number', 'match_time', 'tournament_type'] as const;
 const DEVICE_API = [
   'api_id', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data', 'last_t',
-  'arbitration_id', 'signals', 'units',
+  'arbitration_id', 'signals', 'units', 'expected_period_ms',
 ] as const; // prettier-ignore
 const DEVICE = [
   'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
@@ -95,10 +95,5 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   Frames: FRAMES,
 };
 
-/**
- * Optional fields the frontend renders when present but the backend does not send
- * yet: decoded signals with units per api (the device detail panel shows them).
- */
-export const FRONTEND_ONLY: Record<string, readonly string[]> = {
-  DeviceApi: ['signals', 'units'],
-};
+/** Fields the frontend types but the backend does not send (none today). */
+export const FRONTEND_ONLY: Record<string, readonly string[]> = {};

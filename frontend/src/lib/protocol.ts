@@ -45,10 +45,12 @@ export interface DeviceApi {
   last_t: number;
   /** The full 29-bit id of this api. */
   arbitration_id: number;
-  /** Optional: decoded values when the backend knows this frame's layout. */
-  signals?: Record<string, number | string | boolean | null>;
-  /** Optional: unit per signal name (e.g. "V", "A", "rpm"). */
-  units?: Record<string, string>;
+  /** Decoded values when a frame spec knows this frame's layout ({} otherwise). */
+  signals: Record<string, number | string | boolean | null>;
+  /** Unit per signal name (e.g. "V", "A", "rpm"). */
+  units: Record<string, string>;
+  /** The frame spec's default period, when known. */
+  expected_period_ms: number | null;
 }
 
 export interface Device {

@@ -25,6 +25,9 @@ export function api(over: Partial<DeviceApi> = {}): DeviceApi {
     last_data: '0011223344556677',
     last_t: T0,
     arbitration_id: 0x02051840 | 12,
+    signals: {},
+    units: {},
+    expected_period_ms: null,
     ...over,
   };
 }
