@@ -74,9 +74,7 @@ def test_device_dropout_offline_and_online_with_outage() -> None:
     assert online[0].fields["outage_ms"] == pytest.approx((3.5 - last) * 1000, abs=0.1)
     device = monitor.devices["can0/2/5/12"]
     assert device.outages == 1 and device.longest_outage == pytest.approx(3.5 - last)
-    assert (
-        "SPARK (fw 25+) 12 offline" in offline[0].message and "Q42 teleop" in offline[0].message
-    )
+    assert "SPARK (fw 25+) 12 offline" in offline[0].message and "Q42 teleop" in offline[0].message
 
 
 def test_slow_device_is_not_offline_between_frames() -> None:

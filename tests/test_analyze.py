@@ -181,7 +181,7 @@ def test_export_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
 def test_signals_and_model_in_the_report(tmp_path: Path) -> None:
     # the real PDP frame from the facts file: 12.8 V, 20.9 C
-    lines = [f"({1000 + n * 0.025:.6f}) can0 08041480#00000000" "00FFB056" for n in range(40)]
+    lines = [f"({1000 + n * 0.025:.6f}) can0 08041480#0000000000FFB056" for n in range(40)]
     log = tmp_path / "pdp.log"
     log.write_text("\n".join(lines) + "\n")
     report, _ = run_json(log)
