@@ -192,3 +192,31 @@ def test_signals_and_model_in_the_report(tmp_path: Path) -> None:
     assert api["signals"]["voltage"] == pytest.approx(0xB0 * 0.05 + 4.0)  # 12.8
     assert api["signals"]["temperature"] == pytest.approx(0x56 * 1.0325 - 67.856, abs=1e-3)
     assert api["units"]["voltage"] == "V"
+
+
+def test_spec_dir_adds_a_team_device(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    specs = tmp_path / "specs"
+    specs.mkdir()
+    frame = {
+        "name": "status", "api_class": 1, "api_index": 0, "length": 2, "period_ms": 20,
+        "enabled_by_default": True, "periodic": True,
+        "signals": [{"name": "arm_angle", "start": 0, "length": 16, "byte_order": "little_endian",
+                     "type": "uint", "scale": 0.1, "offset": 0, "unit": "deg"}],
+    }  # fmt: skip
+    doc = {"source": "team 9999", "revision": "1", "device_type": 10, "manufacturer": 8,
+           "model": "Arm sensor", "frames": [frame]}  # fmt: skip
+    (specs / "arm.json").write_text(json.dumps(doc))
+    arb = frc_id(10, 8, 0x010, 3)
+    # 0x0384 = 900 -> 90.0 deg, little-endian: d[0] = 0x84, d[1] = 0x03
+    log = tmp_path / "team.log"
+    log.write_text("".join(f"({n * 0.02:.6f}) can0 {arb:08X}#8403\n" for n in range(10)))
+    report, _ = run_json(log, "--spec-dir", str(specs))
+    (api,) = report["devices"][0]["apis"]  # type: ignore[index]
+    assert api["signals"] == {"arm_angle": pytest.approx(90.0)} and api["units"] == {
+        "arm_angle": "deg"
+    }
+    frame["signals"][0]["length"] = 99  # type: ignore[index]
+    (specs / "arm.json").write_text(json.dumps(doc))
+    assert main(["analyze", str(log), "--spec-dir", str(specs)]) == 2
+    err = capsys.readouterr().err
+    assert "arm.json" in err and "signals[0].length" in err

@@ -54,6 +54,15 @@ def _bitrate(text: str) -> int:
 
 
 def _add_monitor_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--spec-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="more frame-spec JSON files (same format as shared/frc/frames); repeatable",
+    )
+    p.add_argument("--dbc", type=Path, help="decode frames through a DBC database (cantools)")
     p.add_argument("--roster", type=Path, help="TOML file of the devices the robot should have")
     p.add_argument(
         "--offline-after",
@@ -119,7 +128,17 @@ def _monitor(args: argparse.Namespace):  # type: ignore[no-untyped-def]
         data_bitrate=args.data_bitrate,
         bus_load_threshold=args.load_threshold / 100.0,
     )
-    return Monitor(load_spec(), settings, roster)
+    from canwatch.decode.dbc import DbcError, load_dbc
+    from canwatch.decode.signals import FrameSpecError, load_frame_specs
+
+    try:
+        frame_specs = load_frame_specs(tuple(args.spec_dir))
+        dbc = load_dbc(args.dbc) if args.dbc is not None else None
+    except (FrameSpecError, DbcError) as exc:
+        raise UsageError(str(exc).splitlines()[0]) from None
+    monitor = Monitor(load_spec(), settings, roster, frame_specs)
+    monitor.dbc = dbc
+    return monitor
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:

@@ -22,11 +22,19 @@ def api_dict(
     api_id = f.api_id if f else 0
     specs = monitor.frame_specs
     # decoded lazily from the latest payload: the hot path never decodes signals
+    dbc = monitor.dbc
+    decoded = dbc.decode(stats.arbitration_id, stats.last_data) if dbc is not None else {}
+    units = dbc.units(stats.arbitration_id) if decoded and dbc is not None else {}
+    if not decoded:
+        decoded = specs.decode(
+            device.device_type, device.manufacturer, api_id, stats.last_data, model
+        )
+        units = (
+            specs.units(device.device_type, device.manufacturer, api_id, model) if decoded else {}
+        )
     signals = {
         name: round(value, 6) if isinstance(value, float) else value  # no float noise in JSON
-        for name, value in specs.decode(
-            device.device_type, device.manufacturer, api_id, stats.last_data, model
-        ).items()
+        for name, value in decoded.items()
     }
     out: dict[str, Any] = {
         "api_id": api_id,
@@ -35,9 +43,7 @@ def api_dict(
         "frames": stats.frames,
         "period_ms": _ms(period),
         "signals": signals,
-        "units": specs.units(device.device_type, device.manufacturer, api_id, model)
-        if signals
-        else {},
+        "units": units,
         "expected_period_ms": _ms(stats.expected_period),
     }
     if live:

@@ -35,6 +35,7 @@ from canwatch.monitor.state import BusState, DeviceState, IdStats
 from canwatch.spec import SpecTables
 
 if TYPE_CHECKING:
+    from canwatch.decode.dbc import DbcDecoder
     from canwatch.monitor.roster import Roster
 
 HEARTBEAT_TIMEOUT = 0.100  # spec: no heartbeat for 100 ms -> robot program hung
@@ -112,6 +113,7 @@ class Monitor:
         self.roster = roster
         # payload layouts and spec periods; the built-in specs unless given
         self.frame_specs = frame_specs if frame_specs is not None else load_frame_specs()
+        self.dbc: DbcDecoder | None = None  # --dbc: decodes before the frame specs
         self.buses: dict[str, BusState] = {}
         self.devices: dict[str, DeviceState] = {}
         self.matches: dict[str, BusMatch] = {}
