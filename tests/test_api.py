@@ -489,21 +489,27 @@ def test_protocol_schema_exports_every_object() -> None:
     assert schema["event_kinds"] == list(EVENT_KINDS)
 
 
-async def test_a_failed_source_stays_failed_and_the_others_go_on(tmp_path: Path) -> None:
-    """A bus that cannot open (no SocketCAN in this kernel) next to a working replay."""
+async def test_a_lost_source_is_retried_and_the_others_go_on(tmp_path: Path) -> None:
+    """A bus that cannot open (no SocketCAN in this kernel) next to a working replay:
+    source_lost alarm, retried with backoff (tests/test_faults.py), the replay goes on."""
     log = tmp_path / "robot.log"
     frames = write_robot_log(log)
     broken = LiveBusSource(parse_bus_spec("socketcan:can_s9"))
     replay = ReplaySource(log, speed=0)
     app = create_app(replay_settings(tmp_path, log), sources=[broken, replay])
     async with serving(app) as client:
-        runtime = await replayed(app)
+        runtime = runtime_of(app)
+        # the live bus is retried forever, so wait for the replay, not for every source
+        await wait_until(lambda: replay.status == "stopped", 10.0)
+        runtime.tick()
         health = (await client.get("/api/health")).json()
-        failed = (await client.get("/api/events", params={"kind": "source_failed"})).json()
+        lost = (await client.get("/api/events", params={"kind": "source_lost"})).json()
+        alarms = (await client.get("/api/alarms")).json()
     by_name = {s["name"]: s for s in health["sources"]}
-    assert by_name[broken.name]["status"] == "error"
+    assert by_name[broken.name]["status"] in ("error", "connecting")  # between retries
     assert by_name[broken.name]["last_error"]
     assert by_name[replay.name]["status"] == "stopped"
     assert runtime.monitor.frames == len(frames)
-    assert [e["source"] for e in failed] == [broken.name]
-    assert failed[0]["severity"] == "critical"
+    assert [e["source"] for e in lost] == [broken.name]
+    assert lost[0]["severity"] == "critical" and lost[0]["bus"] == "can_s9"
+    assert f"source_lost:{broken.name}" in {a["key"] for a in alarms}

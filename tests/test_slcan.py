@@ -455,3 +455,11 @@ async def test_source_runs_again_after_a_stop_as_the_supervisor_does(adapter: Fa
     assert second.frames[0].timestamp >= first.frames[0].timestamp
     assert source.parser.clock.wraps == 0  # a new session, not a wrap
     assert source.stats.frames == 2
+
+
+def test_serve_routes_slcanfast_to_the_fast_source() -> None:
+    from canwatch.config import Settings
+    from canwatch.live import build_sources
+
+    (source,) = build_sources(Settings(buses=["slcanfast:/dev/ttyACM0@1000000"]))
+    assert isinstance(source, SlcanSource) and source.kind == "slcanfast"

@@ -42,8 +42,13 @@ class Settings(BaseSettings):
         default_factory=list, description="live bus specs, e.g. socketcan:can0 or virtual:robot"
     )
     replay: Path | None = Field(default=None, description="a log to replay as if live")
+    # allow_inf_nan=False: "nan" would otherwise be reported as out of range
     speed: float = Field(
-        default=1.0, ge=0, le=1000, description="replay speed, 1 = real time, 0 = max"
+        default=1.0,
+        ge=0,
+        le=1000,
+        allow_inf_nan=False,
+        description="replay speed, 1 = real time, 0 = max",
     )
     loop: bool = Field(default=False, description="restart the replay at its end")
     demo: bool = Field(default=False, description="serve the built-in simulated robot")
@@ -51,10 +56,12 @@ class Settings(BaseSettings):
 
     # ---------------------------------------------------------------- monitor
     roster: Path | None = None
-    offline_after: float = Field(default=0.5, gt=0, le=60)
+    offline_after: float = Field(default=0.5, gt=0, le=60, allow_inf_nan=False)
     bitrate: int = Field(default=1_000_000, ge=10_000, le=16_000_000)
     data_bitrate: int | None = Field(default=None, ge=10_000, le=16_000_000)
-    load_threshold: float = Field(default=80.0, gt=0, le=100, description="percent")
+    load_threshold: float = Field(
+        default=80.0, gt=0, le=100, allow_inf_nan=False, description="percent"
+    )
 
     # ---------------------------------------------------------------- server
     host: str = "127.0.0.1"
@@ -73,11 +80,15 @@ class Settings(BaseSettings):
     record: bool = Field(default=False, description="start recording when the server starts")
 
     # ---------------------------------------------------------------- live view
-    delta_hz: float = Field(default=10.0, ge=0.5, le=60)
+    delta_hz: float = Field(default=10.0, ge=0.5, le=60, allow_inf_nan=False)
     frame_ring: int = Field(default=10_000, ge=100, le=1_000_000, description="raw frames kept")
     ws_queue: int = Field(default=32, ge=2, le=4096, description="messages queued per client")
     ws_send_timeout: float = Field(
-        default=10.0, gt=0, le=300, description="disconnect a client stuck this long"
+        default=10.0,
+        gt=0,
+        le=300,
+        allow_inf_nan=False,
+        description="disconnect a client stuck this long",
     )
     max_clients: int = Field(default=64, ge=1, le=4096)
 

@@ -41,6 +41,7 @@ from canwatch.pipeline import Pipeline
 from canwatch.record import Recorder, RecordingStore
 from canwatch.report import device_dict, missing_devices
 from canwatch.sources.base import FrameSink, FrameSource, SourceStatus
+from canwatch.sources.supervisor import SourceSupervisor
 from canwatch.spec import load_spec
 
 logger = logging.getLogger(__name__)
@@ -171,7 +172,7 @@ class LiveRuntime:
         self.started_wall = time.time()
         self.started_mono = time.monotonic()
         self.version = __version__
-        # source failure hook: reconnecting live buses is a later issue; it goes here
+        # called on the first failure of a source (live ones are then reconnected)
         self.on_source_failed: Callable[[FrameSource, BaseException], None] | None = None
         self._live_clock: dict[str, tuple[float, float]] = {}  # bus -> (last t, arrival mono)
         self._bus_source: dict[str, FrameSource] = {}  # who delivers each bus
@@ -259,19 +260,63 @@ class LiveRuntime:
         return sink
 
     async def _run_source(self, source: FrameSource) -> None:
+        if is_live_source(source):
+            # a live bus that fails (adapter unplugged, server gone) is reconnected with
+            # backoff; see canwatch.sources.supervisor
+            supervisor = SourceSupervisor(
+                source, self._sink_for(source), self._source_lost, self._source_restored
+            )
+            await supervisor.run()
+            return
         try:
             await source.run(self._sink_for(source))
         except asyncio.CancelledError:
             raise
         except Exception as exc:
-            # FrameSource.run already set status=error with last_error. The source stays
-            # failed; the others go on.
+            # FrameSource.run already set status=error with last_error. A replay or the
+            # demo is not rerun (it would repeat the same frames); the others go on.
             logger.warning("source %s failed: %s", source.name, source.stats.last_error)
             self._source_failed(source, exc)
 
-    def _source_failed(self, source: FrameSource, exc: BaseException) -> None:
+    def _source_bus(self, source: FrameSource) -> str:
+        """The bus an event about ``source`` is filed under."""
         buses = sorted(b for b, s in self._bus_source.items() if s is source)
-        bus = buses[0] if buses else source.name
+        if buses:
+            return buses[0]
+        spec = getattr(source, "spec", None)  # a live bus knows its bus name before frames
+        name = getattr(spec, "name", None)
+        return name if isinstance(name, str) and name else source.name
+
+    def _source_lost(self, source: FrameSource, exc: BaseException) -> None:
+        """A live source failed (first failure, not every retry): alarm until it is back."""
+        t = self.log_now() or 0.0
+        bus = self._source_bus(source)
+        message = (
+            f"Source {source.name} ({source.kind}) lost: {source.stats.last_error or exc}; "
+            "reconnecting"
+        )
+        self.monitor.events.emit(t, bus, "source_lost", "critical", message, source=source.name)
+        key = f"source_lost:{source.name}"
+        self.monitor.alarms.raise_alarm(
+            Alarm(key, "source_lost", "critical", t, bus, message, None, None)
+        )
+        if self.on_source_failed is not None:
+            self.on_source_failed(source, exc)
+
+    def _source_restored(self, source: FrameSource, down_s: float) -> None:
+        self.monitor.alarms.clear(f"source_lost:{source.name}")
+        self.monitor.events.emit(
+            self.log_now() or 0.0,
+            self._source_bus(source),
+            "source_restored",
+            "info",
+            f"Source {source.name} ({source.kind}) back after {down_s:.1f} s",
+            source=source.name,
+            down_s=round(down_s, 3),
+        )
+
+    def _source_failed(self, source: FrameSource, exc: BaseException) -> None:
+        bus = self._source_bus(source)
         self.monitor.events.emit(
             self.log_now() or 0.0,
             bus,
@@ -453,8 +498,9 @@ class LiveRuntime:
     # ------------------------------------------------------------ views (REST + snapshot)
     def bus_state(self, bus: BusState) -> str:
         source = self._bus_source.get(bus.name)
-        if source is not None and source.status is SourceStatus.ERROR:
-            return "unknown"  # the adapter is gone: the last state is no longer known
+        if source is not None and source.status in (SourceStatus.ERROR, SourceStatus.CONNECTING):
+            # the adapter is gone (or being reconnected): the last state is no longer known
+            return "unknown"
         return bus.state
 
     def source_dicts(self) -> list[dict[str, Any]]:
@@ -610,9 +656,13 @@ def build_sources(settings: Settings) -> list[FrameSource]:
     sources: list[FrameSource] = []
     if settings.buses:
         from canwatch.sources.bus import LiveBusSource, parse_bus_spec
+        from canwatch.sources.slcan import SlcanSource, is_slcanfast_spec, parse_slcanfast_spec
 
         for text in settings.buses:
             try:
+                if is_slcanfast_spec(text):  # our chunked serial reader, not python-can's
+                    sources.append(SlcanSource(parse_slcanfast_spec(text)))
+                    continue
                 spec = parse_bus_spec(text)
             except ValueError as exc:
                 raise SourceConfigError(f"bad --bus {text!r}: {exc}") from None

@@ -2,8 +2,8 @@
 
 The app owns one :class:`~canwatch.live.LiveRuntime`, started and stopped by the
 lifespan (so uvicorn's shutdown closes sources and flushes the recording). Layers,
-outermost first: security headers, request body limit, CORS for the allowed origins
-only; then the routers (one per resource), ``/ws``, ``/docs``, and the dashboard.
+outermost first: security headers, the Host check (loopback binds), request body
+limit, CORS for the allowed origins only; then the routers (one per resource), ``/ws``, ``/docs``, and the dashboard.
 """
 
 from __future__ import annotations
@@ -12,15 +12,17 @@ import json
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from fastapi import FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from canwatch import __version__
-from canwatch.api import ws
+from canwatch.api import schemas, ws
 from canwatch.api.deps import effective_token
 from canwatch.api.routes import (
     alarms,
@@ -34,7 +36,7 @@ from canwatch.api.routes import (
     match,
     recordings,
 )
-from canwatch.config import Settings
+from canwatch.config import Settings, is_loopback_host
 from canwatch.live import LiveRuntime, build_sources
 from canwatch.sources.base import FrameSource
 
@@ -67,6 +69,51 @@ class SecurityHeadersMiddleware:
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
+
+
+class LoopbackHostMiddleware:
+    """On a loopback bind, answer only requests addressed to this machine by name.
+
+    DNS rebinding: a page from the event Wi-Fi, open on the pit laptop, makes its own
+    name resolve to 127.0.0.1; to the browser the dashboard is then same-origin with
+    that page (Origin and Host agree), so the origin check alone would let it read the
+    API and start or stop recordings. A Host header that is not a loopback name or
+    address (or the host of an allowed origin) is refused, HTTP and WebSocket alike.
+    Non-loopback binds are reached under any name; there the token guards changes.
+    """
+
+    def __init__(self, app: ASGIApp, extra_hosts: frozenset[str]) -> None:
+        self.app = app
+        self.extra_hosts = extra_hosts
+
+    def allowed(self, host: str) -> bool:
+        try:
+            name = urlsplit(f"//{host}").hostname or ""
+        except ValueError:  # "[::1", not even a host
+            return False
+        return name in self.extra_hosts or name.endswith(".localhost") or is_loopback_host(name)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        host = next((v.decode("latin-1") for k, v in scope["headers"] if k == b"host"), None)
+        if host is None or self.allowed(host):  # no Host: HTTP/1.0, not a browser
+            await self.app(scope, receive, send)
+            return
+        if scope["type"] == "websocket":
+            # before accept: the client gets HTTP 403 and no connection
+            await send({"type": "websocket.close", "code": 1008, "reason": "host not allowed"})
+            return
+        body = json.dumps({"detail": f"host {host!r} is not this server"}).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": status.HTTP_403_FORBIDDEN,
+                "headers": [(b"content-type", b"application/json")],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
 
 
 class _BodyTooLarge(Exception):
@@ -163,6 +210,9 @@ def create_app(
         docs_url=None,  # the CDN-loaded Swagger UI breaks offline; see routes/docs.py
         redoc_url=None,
         lifespan=lifespan,
+        # every 422 is {"detail": str} (validation_error below), not FastAPI's list:
+        # say so in the schema of every operation
+        responses={422: {"model": schemas.ErrorResponse, "description": "bad parameters"}},
     )
     token, generated = effective_token(settings)
     app.state.settings = settings
@@ -177,6 +227,22 @@ def create_app(
             {"detail": _validation_message(exc)}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT
         )
 
+    @app.exception_handler(status.HTTP_405_METHOD_NOT_ALLOWED)
+    async def method_not_allowed(request: Request, exc: Exception) -> JSONResponse:
+        # Starlette's Allow names only the first route on the path; /api/recordings
+        # has three (GET, POST, DELETE), and a 405 must list them all (RFC 9110)
+        routes = request.app.router.routes
+        allowed = [
+            method
+            for method in ("DELETE", "GET", "HEAD", "PATCH", "POST", "PUT")
+            if any(r.matches({**request.scope, "method": method})[0] is Match.FULL for r in routes)
+        ]
+        return JSONResponse(
+            {"detail": "method not allowed"},
+            status_code=status.HTTP_405_METHOD_NOT_ALLOWED,
+            headers={"Allow": ", ".join(allowed)},
+        )
+
     # Starlette runs the last added middleware first.
     app.add_middleware(
         CORSMiddleware,
@@ -185,6 +251,9 @@ def create_app(
         allow_headers=["Authorization", "Content-Type"],
     )
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    if settings.loopback:
+        extra = {urlsplit(o).hostname or "" for o in settings.allowed_origins}
+        app.add_middleware(LoopbackHostMiddleware, extra_hosts=frozenset(extra - {""}))
     app.add_middleware(SecurityHeadersMiddleware)
 
     for module in (health, devices, match, alarms, events, buses, frames, recordings, docs):

@@ -10,6 +10,8 @@ reaches ``on_error`` (it is only logged, and a dead serial port then spins the l
 and ``AsyncBufferedReader`` ignores ``on_error``, leaving its consumer waiting forever.
 With both closed, a bus that fails ends :meth:`LiveBusSource._stream` with the bus's
 exception, so the source goes to status error.
+Likewise python-can's socketcand client, which takes a server that closed the
+connection for a silent bus: :class:`_SocketcandBus` turns end of stream into an error.
 
 Bus specs on the command line read ``IFACE:CHANNEL[@BITRATE][,key=value...]``, e.g.
 ``socketcan:can_s1``, ``slcan:/dev/ttyACM0@1000000``, ``virtual:test,name=demo_bus``.
@@ -20,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
+import socket
 import time
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
@@ -27,6 +30,7 @@ from pathlib import PurePath
 from typing import Any, Final
 
 import can
+from can.interfaces.socketcand import SocketCanDaemonBus
 
 from canwatch.frame import Frame
 from canwatch.sources.base import FrameSource, SourceStatus
@@ -38,6 +42,7 @@ logger = logging.getLogger(__name__)
 #: often; it bounds how long :meth:`LiveBusSource.close` can block the event loop.
 _RX_POLL_S: Final = 0.05
 _STOP_JOIN_S: Final = 1.0
+_SOCKETCAND_PROBE_S: Final = 2.0
 
 _RESERVED_OPTIONS: Final = frozenset(("interface", "channel", "bitrate"))
 _TRUE: Final = frozenset(("true", "yes", "on"))
@@ -209,6 +214,17 @@ class _Notifier(can.Notifier):
             if not self._on_error(exc):
                 raise
 
+    def _rx_thread(self, bus: can.BusABC) -> None:
+        # With a loop, python-can hands the failure to on_error through the loop and
+        # then re-raises it in this thread, which prints a traceback on the console
+        # for an unplugged adapter; the failure is already on its way, so end quietly.
+        try:
+            super()._rx_thread(bus)
+        except Exception as exc:
+            if self._loop is None:
+                raise
+            logger.debug("receive thread ended: %r", exc)
+
 
 class LiveBusSource(FrameSource):
     """Frames from one live python-can bus; ``kind`` is the python-can interface name."""
@@ -225,7 +241,9 @@ class LiveBusSource(FrameSource):
     async def _open_bus(self) -> can.BusABC:
         # Opening can block for seconds (slcan sleeps after opening the port, USB
         # adapters enumerate), so it runs in a worker thread.
-        opening = asyncio.ensure_future(asyncio.to_thread(can.Bus, **self.spec.bus_kwargs()))
+        kwargs = self.spec.bus_kwargs()
+        opener = _open_socketcand if self.spec.interface == "socketcand" else can.Bus
+        opening = asyncio.ensure_future(asyncio.to_thread(opener, **kwargs))
         try:
             return await asyncio.shield(opening)
         except asyncio.CancelledError:
@@ -285,6 +303,50 @@ class LiveBusSource(FrameSource):
         # that did not fail is stopped.
         if self.status not in (SourceStatus.ERROR, SourceStatus.STOPPED):
             self.set_status(SourceStatus.STOPPED)
+
+
+class _SocketcandBus(SocketCanDaemonBus):
+    """python-can's socketcand client, noticing when the server closes the connection.
+
+    Its ``_recv_internal`` reads ``b""`` from a closed socket as "no message yet", so a
+    socketcand server that goes away (robot rebooted, bridge restarted) leaves the bus
+    looking alive and silent forever, with the receive thread spinning on a socket that
+    is always readable. After each empty receive this peeks at the socket: end of
+    stream is a :class:`can.CanOperationError`, which fails the source (and so gets it
+    reconnected).
+    """
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        msg, filtered = super()._recv_internal(timeout)  # type: ignore[no-untyped-call]
+        if msg is None and self._peer_closed():
+            raise can.CanOperationError("socketcand server closed the connection")
+        return msg, filtered
+
+    def _peer_closed(self) -> bool:
+        sock = getattr(self, "_SocketCanDaemonBus__socket", None)  # the parent's private
+        if not isinstance(sock, socket.socket):
+            return False
+        try:
+            return sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+        except (BlockingIOError, InterruptedError):
+            return False  # open, nothing to read
+        except OSError:
+            return True  # reset, closed by shutdown(): gone either way
+
+
+def _open_socketcand(**kwargs: Any) -> can.BusABC:
+    """Probe the server first: python-can retries a refused connect for 10 s in a busy
+    loop, logging a warning per attempt, which is what every reconnect attempt to a
+    server that is down would cost."""
+    kwargs.pop("interface", None)
+    host, port = kwargs.get("host"), kwargs.get("port")
+    if host is None or port is None:
+        raise can.CanInitializationError(
+            "socketcand needs host= and port=, e.g. socketcand:can0,host=10.0.0.2,port=29536"
+        )
+    with socket.create_connection((str(host), int(port)), timeout=_SOCKETCAND_PROBE_S):
+        pass
+    return _SocketcandBus(**kwargs)  # type: ignore[no-untyped-call]
 
 
 def _shutdown_opened_bus(opening: asyncio.Future[can.BusABC]) -> None:

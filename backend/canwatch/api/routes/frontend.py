@@ -36,8 +36,12 @@ def make_router(dist: Path) -> APIRouter:
         if not index.is_file():
             return HTMLResponse(NO_FRONTEND_HTML)
         if path:
-            candidate = (root / path).resolve()
-            if candidate.is_relative_to(root) and candidate.is_file():
+            try:
+                candidate = (root / path).resolve()
+                found = candidate.is_relative_to(root) and candidate.is_file()
+            except (OSError, ValueError):  # a NUL byte, a name too long: no such file
+                found = False
+            if found:
                 return FileResponse(candidate)
             if "." in path.rsplit("/", 1)[-1]:
                 # a missing asset (old hashed bundle name): a real 404, not the SPA
