@@ -185,3 +185,16 @@ def test_one_clear_line_and_exit_2(outcomes: dict[str, tuple[Case, Outcome]], ca
     assert line.startswith("canwatch") and "error:" in line, line
     assert case.needle.lower() in line.lower(), line
     assert out.stdout == ""  # nothing half-started: no banner, no token
+
+
+def test_serve_names_the_bad_frame_spec_file(tmp_path: Path) -> None:
+    specs = tmp_path / "specs"
+    specs.mkdir()
+    (specs / "arm.json").write_text('{"source": "team", "revision": "1"}')
+    proc = subprocess.run(
+        [sys.executable, "-m", "canwatch.cli", "serve", "--demo", "--port", "0", "--spec-dir", str(specs)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    (line,) = proc.stderr.strip().splitlines()
+    assert "arm.json" in line and "Traceback" not in proc.stderr

@@ -13,9 +13,12 @@ import socket
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from canwatch import __version__
+
+if TYPE_CHECKING:
+    from canwatch.monitor.monitor import Monitor
 
 EXIT_USAGE = 2
 
@@ -110,35 +113,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _monitor(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    from canwatch.monitor.monitor import Monitor, MonitorSettings
-    from canwatch.spec import load_spec
-
-    roster = None
-    if args.roster is not None:
-        from canwatch.monitor.roster import RosterError, load_roster
-
-        try:
-            roster = load_roster(args.roster)
-        except RosterError as exc:
-            raise UsageError(str(exc)) from None
-    settings = MonitorSettings(
-        offline_after=args.offline_after,
-        nominal_bitrate=args.bitrate,
-        data_bitrate=args.data_bitrate,
-        bus_load_threshold=args.load_threshold / 100.0,
-    )
-    from canwatch.decode.dbc import DbcError, load_dbc
-    from canwatch.decode.signals import FrameSpecError, load_frame_specs
+def _monitor(args: argparse.Namespace) -> Monitor:
+    from canwatch.pipeline import MonitorConfigError, build_monitor
 
     try:
-        frame_specs = load_frame_specs(tuple(args.spec_dir))
-        dbc = load_dbc(args.dbc) if args.dbc is not None else None
-    except (FrameSpecError, DbcError) as exc:
-        raise UsageError(str(exc).splitlines()[0]) from None
-    monitor = Monitor(load_spec(), settings, roster, frame_specs)
-    monitor.dbc = dbc
-    return monitor
+        return build_monitor(
+            roster=args.roster,
+            offline_after=args.offline_after,
+            bitrate=args.bitrate,
+            data_bitrate=args.data_bitrate,
+            load_threshold=args.load_threshold,
+            spec_dirs=args.spec_dir,
+            dbc=args.dbc,
+        )
+    except MonitorConfigError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
@@ -278,6 +267,11 @@ def _add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[
     mon.add_argument("--bitrate", type=_bitrate, help="nominal bit rate (default 1000000)")
     mon.add_argument("--data-bitrate", type=_bitrate, help="CAN FD data bit rate")
     mon.add_argument("--load-threshold", type=_positive, metavar="PERCENT", help="default 80")
+    mon.add_argument(
+        "--spec-dir", dest="spec_dirs", type=Path, action="append", metavar="DIR",
+        help="more frame-spec JSON files (repeatable)",
+    )  # fmt: skip
+    mon.add_argument("--dbc", type=Path, help="decode frames through a DBC database")
     net = serve.add_argument_group("server")
     net.add_argument("--host", help="bind address (default 127.0.0.1, this machine only)")
     net.add_argument("--port", type=_port, help="default 8080; 0 picks a free port")
@@ -302,7 +296,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     names = (
         "buses", "replay", "speed", "loop", "demo", "default_bus", "roster", "offline_after",
-        "bitrate", "data_bitrate", "load_threshold", "host", "port", "token",
+        "bitrate", "data_bitrate", "load_threshold", "spec_dirs", "dbc", "host", "port", "token",
         "allowed_origins", "delta_hz", "record_dir",
     )  # fmt: skip
     overrides = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}

@@ -62,6 +62,8 @@ class Settings(BaseSettings):
     load_threshold: float = Field(
         default=80.0, gt=0, le=100, allow_inf_nan=False, description="percent"
     )
+    spec_dirs: list[Path] = Field(default_factory=list, description="more frame-spec folders")
+    dbc: Path | None = Field(default=None, description="DBC database to decode frames with")
 
     # ---------------------------------------------------------------- server
     host: str = "127.0.0.1"

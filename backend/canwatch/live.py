@@ -35,14 +35,13 @@ from canwatch.api import schemas
 from canwatch.config import Settings
 from canwatch.frame import Frame
 from canwatch.monitor.events import Alarm
-from canwatch.monitor.monitor import Monitor, MonitorSettings
+from canwatch.monitor.monitor import Monitor
 from canwatch.monitor.state import BusState, DeviceState, IdStats
 from canwatch.pipeline import Pipeline
 from canwatch.record import Recorder, RecordingStore
 from canwatch.report import device_dict, missing_devices
 from canwatch.sources.base import FrameSink, FrameSource, SourceStatus
 from canwatch.sources.supervisor import SourceSupervisor
-from canwatch.spec import load_spec
 
 logger = logging.getLogger(__name__)
 
@@ -634,21 +633,21 @@ class SourceConfigError(Exception):
 
 def build_monitor(settings: Settings) -> Monitor:
     """The monitor as ``canwatch analyze`` builds it, from the server settings."""
-    roster = None
-    if settings.roster is not None:
-        from canwatch.monitor.roster import RosterError, load_roster
+    from canwatch.pipeline import MonitorConfigError
+    from canwatch.pipeline import build_monitor as build
 
-        try:
-            roster = load_roster(settings.roster)
-        except RosterError as exc:
-            raise SourceConfigError(str(exc)) from None
-    monitor_settings = MonitorSettings(
-        offline_after=settings.offline_after,
-        nominal_bitrate=settings.bitrate,
-        data_bitrate=settings.data_bitrate,
-        bus_load_threshold=settings.load_threshold / 100.0,
-    )
-    return Monitor(load_spec(), monitor_settings, roster)
+    try:
+        return build(
+            roster=settings.roster,
+            offline_after=settings.offline_after,
+            bitrate=settings.bitrate,
+            data_bitrate=settings.data_bitrate,
+            load_threshold=settings.load_threshold,
+            spec_dirs=settings.spec_dirs,
+            dbc=settings.dbc,
+        )
+    except MonitorConfigError as exc:
+        raise SourceConfigError(str(exc)) from None
 
 
 def build_sources(settings: Settings) -> list[FrameSource]:
