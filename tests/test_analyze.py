@@ -220,3 +220,26 @@ def test_spec_dir_adds_a_team_device(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["analyze", str(log), "--spec-dir", str(specs)]) == 2
     err = capsys.readouterr().err
     assert "arm.json" in err and "signals[0].length" in err
+
+
+def test_signals_csv_and_top_talkers(tmp_path: Path) -> None:
+    pdp = "08041480#0000000000FFB056"  # 12.8 V
+    spark = f"{frc_id(2, 5, 0x2E0, 12):08X}#5555555555555555"
+    lines = []
+    for n in range(40):
+        lines.append(f"({1000 + n * 0.025:.6f}) can0 {pdp}")
+        lines.append(f"({1000.001 + n * 0.025:.6f}) can0 {spark}")
+        lines.append(f"({1000.002 + n * 0.025:.6f}) can0 {spark}")
+    log = tmp_path / "mix.log"
+    log.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "signals.csv"
+    report, _ = run_json(log, "--signals", str(out))
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,bus,device,frame,signal,value,unit"
+    voltage = [r for r in rows[1:] if ",voltage," in r and r.split(",")[2].startswith("PDP")]
+    assert len(voltage) == 1 and voltage[0].endswith(",12.8,V")  # one row per change
+    shares = {d["device_type"]: d["load_share"] for d in report["devices"]}  # type: ignore[attr-defined]
+    # two identical-size 8-byte frames of the SPARK per PDP frame; sizes differ only in
+    # their stuff bits, so the SPARK carries about 2/3 of the bits
+    assert shares[2] + shares[8] == pytest.approx(1.0)
+    assert 0.6 < shares[2] < 0.72

@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     analyze.add_argument("--format", choices=("json", "text"), default="text")
     analyze.add_argument(
+        "--signals", type=Path, metavar="FILE.csv", help="also write every decoded signal change"
+    )
+    analyze.add_argument(
         "--bus", dest="default_bus", default="can0", help="bus name for formats without one"
     )
     _add_monitor_options(analyze)
@@ -130,6 +133,31 @@ def _monitor(args: argparse.Namespace) -> Monitor:
         raise UsageError(str(exc)) from None
 
 
+def _write_signals_csv(args: argparse.Namespace) -> None:
+    """The full decoded-signal series: the exporter's signals CSV, moved to FILE.csv."""
+    import shutil
+    import tempfile
+
+    from canwatch.export import ExportError, export_log, signals_csv_path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        heartbeat_csv = Path(tmp) / "heartbeat.csv"
+        try:
+            export_log(
+                args.log, "csv", heartbeat_csv, default_bus=args.default_bus, monitor=_monitor(args)
+            )
+        except ExportError as exc:
+            raise UsageError(str(exc)) from None
+        produced = signals_csv_path(heartbeat_csv)
+        try:
+            if produced.exists():
+                shutil.move(produced, args.signals)
+            else:  # no device the frame specs know: an empty table with its header
+                args.signals.write_text("t,bus,device,frame,signal,value,unit\n")
+        except OSError as exc:
+            raise UsageError(f"cannot write {args.signals}: {exc.strerror or exc}") from None
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from canwatch.pipeline import Pipeline
     from canwatch.report import analyze_report
@@ -152,6 +180,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     report = analyze_report(monitor, bad_lines=stats.bad_lines)
     if stats.error:
         report["read_error"] = stats.error
+    if args.signals is not None:
+        _write_signals_csv(args)
     if args.format == "json":
         json.dump(report, sys.stdout, indent=1)
         sys.stdout.write("\n")

@@ -14,6 +14,13 @@ def _ms(seconds: float | None) -> float | None:
     return None if seconds is None else round(seconds * 1000.0, 3)
 
 
+def _share(monitor: Monitor, bus: str, bits: int) -> float:
+    """Fraction of the bus's bits on the wire (the top talkers), 0..1."""
+    state = monitor.buses.get(bus)
+    total = state.total_bits if state is not None else 0
+    return round(bits / total, 5) if total else 0.0
+
+
 def api_dict(
     monitor: Monitor, device: DeviceState, stats: IdStats, model: str | None, live: bool
 ) -> dict[str, Any]:
@@ -45,6 +52,7 @@ def api_dict(
         "signals": signals,
         "units": units,
         "expected_period_ms": _ms(stats.expected_period),
+        "load_share": _share(monitor, device.bus, stats.total_bits),
     }
     if live:
         out["rate_hz"] = round(1.0 / period, 3) if period else None
@@ -74,6 +82,7 @@ def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> di
         "outages": device.outages,
         "longest_outage_ms": _ms(device.longest_outage) if device.outages else None,
         "apis": [api_dict(monitor, device, s, model, live) for _, s in sorted(device.apis.items())],
+        "load_share": _share(monitor, device.bus, sum(s.total_bits for s in device.apis.values())),
     }
     if live:
         out["status"] = "online" if device.online else "offline"
@@ -108,6 +117,7 @@ def missing_devices(monitor: Monitor) -> list[dict[str, Any]]:
                 "outages": 0,
                 "longest_outage_ms": None,
                 "apis": [],
+                "load_share": 0.0,
                 "status": "missing",
                 "frames_per_s": 0.0,
             }

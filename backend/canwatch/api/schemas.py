@@ -91,6 +91,7 @@ class DeviceApi(_Model):
     expected_period_ms: float | None = Field(
         default=None, description="the frame spec's default period, when known"
     )
+    load_share: float = Field(default=0.0, description="share of its bus's bits on the wire, 0..1")
 
 
 class Device(_Model):
@@ -111,6 +112,7 @@ class Device(_Model):
     outages: int
     longest_outage_ms: float | None
     apis: list[DeviceApi]
+    load_share: float = Field(default=0.0, description="share of its bus's bits on the wire, 0..1")
 
 
 class BusErrors(_Model):

@@ -61,8 +61,9 @@ class MonitorSettings:
     keep_heartbeat_samples: bool = True
 
 
-def _count_bits(load: BusLoadMeter, frame: Frame) -> None:
-    """BusLoadMeter.add's sums for a frame without a usable IdStats cache.
+def _count_bits(load: BusLoadMeter, frame: Frame) -> int:
+    """BusLoadMeter.add's sums for a frame without a usable IdStats cache; returns
+    its bits (both phases) for the top-talker shares.
 
     A plain frame (busload.py) is counted directly: these are the ids over the cap,
     where a bus of random ids would only churn frame_bits' memo. Anything else goes
@@ -70,14 +71,16 @@ def _count_bits(load: BusLoadMeter, frame: Frame) -> None:
     """
     payload = frame.data
     if len(payload) == frame.dlc <= 8 and not (frame.is_fd or frame.is_remote or frame.is_error):
-        load.nominal_bits += plain_bits(frame.arbitration_id, frame.is_extended, payload)
+        bits = plain_bits(frame.arbitration_id, frame.is_extended, payload)
+        load.nominal_bits += bits
         load.frames += 1
-        return
+        return bits
     nominal, data = frame_bits(frame)
     if nominal or data:
         load.nominal_bits += nominal
         load.data_bits += data
         load.frames += 1
+    return nominal + data
 
 
 def _plain_bits(stats: IdStats, frame: Frame) -> int:
@@ -179,19 +182,21 @@ class Monitor:
             # repeating the id's last counted payload reuses its count; a new payload
             # of the usual length costs one call of the id's bits_function.
             if frame.is_fd or frame.is_remote:
-                _count_bits(load, frame)
+                bits = _count_bits(load, frame)
             else:
                 dlc = frame.dlc
                 if data == stats.bits_data and dlc == stats.bits_length:
-                    load.nominal_bits += stats.bits
+                    bits = stats.bits
                 elif dlc == stats.bits_length == len(data):
                     bits = stats.bits_function(data)
                     stats.bits = bits
                     stats.bits_data = data
-                    load.nominal_bits += bits
                 else:
-                    load.nominal_bits += _plain_bits(stats, frame)
+                    bits = _plain_bits(stats, frame)
+                load.nominal_bits += bits
                 load.frames += 1
+            stats.total_bits += bits  # this id's share of the bus (top talkers)
+            bus.total_bits += bits
 
             # IdStats.add, inlined
             if stats.frames:

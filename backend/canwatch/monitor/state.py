@@ -51,6 +51,7 @@ class IdStats:
         "last_t",
         "prev_data",
         "too_fast",
+        "total_bits",
     )
 
     def __init__(
@@ -80,6 +81,7 @@ class IdStats:
         # for the payload bits_data (bits_length == -1: nothing cached yet).
         self.bits_function: Callable[[bytes], int] = _nothing_cached
         # period checks against the frame spec (None / inf: no spec, no check)
+        self.total_bits = 0  # every bit of this id on the wire so far (top talkers)
         self.expected_period: float | None = None
         self.gap_limit = float("inf")
         self.too_fast = False
@@ -185,6 +187,7 @@ class BusState:
     now: float = float("-inf")  # latest frame timestamp seen on this bus (log time)
     ids: dict[int, IdStats] = field(default_factory=dict)  # extended ids
     std_ids: dict[int, IdStats] = field(default_factory=dict)  # 11-bit ids
+    total_bits: int = 0  # bits of the kept ids, the denominator of their load shares
     ids_dropped: int = 0  # frames of new ids beyond the cap (counted, not kept)
     backwards: int = 0  # frames whose timestamp went back in time
     errors: dict[str, int] = field(

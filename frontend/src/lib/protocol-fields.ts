@@ -32,12 +32,12 @@ const DEVICE_REF = ['bus', 'device_type', 'manufacturer', 'device_number', 'name
 const MATCH_CONTEXT = ['mode', 'match_number', 'match_time', 'tournament_type'] as const;
 const DEVICE_API = [
   'api_id', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data', 'last_t',
-  'arbitration_id', 'signals', 'units', 'expected_period_ms',
+  'arbitration_id', 'signals', 'units', 'expected_period_ms', 'load_share',
 ] as const; // prettier-ignore
 const DEVICE = [
   'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
   'device_number', 'name', 'model', 'status', 'frames', 'first_seen', 'last_seen',
-  'frames_per_s', 'outages', 'longest_outage_ms', 'apis',
+  'frames_per_s', 'outages', 'longest_outage_ms', 'apis', 'load_share',
 ] as const; // prettier-ignore
 const BUS_ERRORS = ['bus_error', 'bus_off', 'controller', 'other'] as const;
 const BUS = [

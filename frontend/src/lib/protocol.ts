@@ -51,6 +51,8 @@ export interface DeviceApi {
   units: Record<string, string>;
   /** The frame spec's default period, when known. */
   expected_period_ms: number | null;
+  /** Share of its bus's bits on the wire, 0..1 (the top talkers). */
+  load_share: number;
 }
 
 export interface Device {
@@ -74,6 +76,8 @@ export interface Device {
   outages: number;
   longest_outage_ms: number | null;
   apis: DeviceApi[];
+  /** Share of its bus's bits on the wire, 0..1 (the top talkers). */
+  load_share: number;
 }
 
 export interface BusErrors {

@@ -28,6 +28,7 @@ export function api(over: Partial<DeviceApi> = {}): DeviceApi {
     signals: {},
     units: {},
     expected_period_ms: null,
+    load_share: 0,
     ...over,
   };
 }
@@ -55,6 +56,7 @@ export function device(over: Partial<Device> & { device_number?: number } = {}):
     outages: 0,
     longest_outage_ms: null,
     apis: [api()],
+    load_share: 0,
     ...over,
   };
 }
