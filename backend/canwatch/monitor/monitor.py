@@ -198,7 +198,7 @@ class Monitor:
             stats.total_bits += bits  # this id's share of the bus (top talkers)
             bus.total_bits += bits
 
-            # IdStats.add, inlined
+            # the id's counters (IdStats), inline
             if stats.frames:
                 dt = t - stats.last_t
                 if dt >= 0.0:

@@ -26,8 +26,8 @@ def _nothing_cached(data: bytes) -> int:
 class IdStats:
     """Counters of one arbitration id on one bus.
 
-    ``Monitor.process`` does what :meth:`add` does inline (a method call per frame
-    costs real time there); a change to one must be made to the other.
+    ``Monitor.process`` updates them inline, with no method call per frame (a call
+    would cost as much as the rest of the frame's work).
     """
 
     __slots__ = (
@@ -88,23 +88,6 @@ class IdStats:
         self.bits_length = -1
         self.bits_data = b""
         self.bits = 0
-
-    def add(self, t: float, data: bytes) -> None:
-        """One frame of this id (the monitor inlines this; see the class docstring)."""
-        if self.frames:
-            dt = t - self.last_t
-            if dt >= 0.0:
-                self.intervals.append(dt)
-                self.last_t = t
-        else:
-            self.first_t = self.last_t = t
-            # the first payload is the baseline: later frames highlight what changed
-            self.last_data = self.prev_data = data
-        self.frames += 1
-        if data != self.last_data:
-            self.prev_data = self.last_data
-            self.last_data = data
-        self.changed = True
 
     def median_period(self) -> float | None:
         """Median of the recent inter-frame intervals, seconds (None below 2 frames)."""
