@@ -36,11 +36,13 @@ typecheck: backend-setup
 	$(BIN)/mypy
 
 # pytest exits 5 when it collected nothing; that is not a failure of the checks.
-pytest: backend-setup
+# after setup: the browser benchmark's quick test needs frontend/dist and chromium
+pytest: setup
 	$(BIN)/pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc
 
 frontend-test: frontend-setup
 	cd frontend && npm run --silent check
+	cd frontend && npx tsc -p bench
 	cd frontend && npm run --silent test
 
 # the dashboard in Debian's chromium against a real `canwatch serve --replay`

@@ -27,9 +27,11 @@ import common
 from common import fmt_rate
 
 BENCH = Path(__file__).resolve().parent
-STRUCTURED = ("pipeline_bench.py", "analyze_bench.py")
+STRUCTURED = ("pipeline_bench.py", "analyze_bench.py", "browser_bench.py")
 TARGET_PIPELINE = 250_000  # frames/s on one core (the target)
 TARGET_ANALYZE = 1.5  # analyze frames/s over can.LogReader's, same file (aim 3x)
+TARGET_LONG_TASK_MS = 50.0  # browser: no task over this
+TARGET_BUSY = 0.25  # browser: main thread busy share under this
 
 
 def run(script: str, quick: bool, json_out: Path | None) -> tuple[str, float]:
@@ -106,6 +108,49 @@ def analyze_section(data: dict[str, Any]) -> list[str]:
     return [*out, ""]
 
 
+def browser_section(data: dict[str, Any]) -> list[str]:
+    head = ["## Browser: the dashboard in Chromium", ""]
+    if "skipped" in data:
+        return [*head, f"`bench/browser_bench.py` skipped: {data['skipped']}", ""]
+    rb = data["robot"]
+    out = [
+        *head,
+        f"`bench/browser_bench.py`: {data['chromium']} headless {data['viewport']}, the built "
+        f"frontend served by `canwatch serve --replay --loop` of {rb['devices']} devices "
+        f"({rb['ids']} ids at 10 Hz, {rb['frames_per_s']:,.0f} frames/s on {rb['buses']} bus(es)), "
+        f"{data['duration_s']:g} s of updates. Figures from the Chrome DevTools protocol: a "
+        "trace per phase (top-level tasks on the page's main thread; long = over 50 ms), "
+        "`Performance.getMetrics`, requestAnimationFrame in the page. Load average "
+        f"{data['load_average_start']} -> {data['load_average_end']}; server "
+        f"{data['server_cpu_share'] * 100:.0f} % of a core. *busy*: wall time in tasks / "
+        "phase; *cpu*: their thread time (not stretched by other jobs on this shared "
+        "machine). fps headless is paced by Chromium's internal 60 Hz clock.",
+        "",
+        "| phase | s | long tasks (wall / cpu) | longest ms (wall / cpu) | busy (wall / cpu) | "
+        f"fps (rAF) | none over {TARGET_LONG_TASK_MS:.0f} ms (wall / cpu) | "
+        f"busy < {TARGET_BUSY:.0%} (wall / cpu) |",
+        "|---|---:|---:|---:|---:|---:|:-:|:-:|",
+    ]
+    for p in [*data["phases"], data["total"]]:
+        info = p["name"] == "startup"
+        ok = [
+            p["longest_task_ms"] <= TARGET_LONG_TASK_MS,
+            p["longest_task_cpu_ms"] <= TARGET_LONG_TASK_MS,
+            p["busy_share"] < TARGET_BUSY,
+            p["busy_cpu_share"] < TARGET_BUSY,
+        ]
+        v = ["info" if info else ("met" if x else "missed") for x in ok]
+        out.append(
+            f"| {p['name']}{' (page load)' if info else ''} | {p['duration_s']:.1f} | "
+            f"{p['long_tasks']} / {p['long_tasks_by_cpu']} | "
+            f"{p['longest_task_ms']:.1f} / {p['longest_task_cpu_ms']:.1f} | "
+            f"{p['busy_share'] * 100:.1f} % / {p['busy_cpu_share'] * 100:.1f} % | "
+            + (f"{p['fps_raf']:.1f}" if not info else "-")
+            + f" | {v[0]} / {v[1]} | {v[2]} / {v[3]} |"
+        )
+    return [*out, ""]
+
+
 def page(
     info: dict[str, Any],
     quick: bool,
@@ -130,6 +175,8 @@ def page(
         lines += pipeline_section(structured["pipeline_bench.py"])
     if "analyze_bench.py" in structured:
         lines += analyze_section(structured["analyze_bench.py"])
+    if "browser_bench.py" in structured:
+        lines += browser_section(structured["browser_bench.py"])
     for script, output, elapsed in others:
         lines += [f"## `bench/{script}`", "", f"Output as printed ({elapsed:.0f} s):", ""]
         lines += ["```", output.rstrip(), "```", ""]

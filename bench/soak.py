@@ -28,104 +28,27 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import base64
-import contextlib
 import io
 import json
 import multiprocessing
-import os
-import re
-import socket
 import sys
 import tempfile
 import time
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 from canwatch.api.app import create_app
 from canwatch.api.server import make_server
 from canwatch.config import Settings
-from canwatch.frame import Frame
 from canwatch.live import LiveRuntime
-from canwatch.sources.base import FrameSource
+from live_common import HEAD, InjectingSource, rss_mb, slope_per_minute, stalled_client
 
-HEARTBEAT_ID = 0x01011840
-HEARTBEAT_PERIOD = 0.020
-TICK_S = 0.010  # a source wakes this often (wall time) and delivers what is due
-MAX_BATCH = 5000  # frames per delivery at most
-T0 = 1_773_502_200.0  # log time of the first frame (2026-03-14 15:30 UTC)
-HEAD = re.compile(r'\{"type":"(\w+)"(?:,"seq":(\d+))?')
-
-
-def heartbeat(n: int) -> bytes:
-    """An enabled teleop heartbeat in Q42 whose match time counts down (big-endian)."""
-    match_time = max(0, 135 - int(n * HEARTBEAT_PERIOD))
-    d4 = 1 | 1 << 1 | 1 << 4 | 2 << 5  # red, enabled, watchdog, qualification
-    return bytes([0x7A, 0xC0, 0x38, 0xBE, d4, 0x04, 42, match_time])
-
-
-# ---------------------------------------------------------------- the injecting source
-class InjectingSource(FrameSource):
-    """A busy robot bus: ``ids`` devices round robin at ``rate`` frames/s of log time,
-    plus the heartbeat on the first bus, delivered every TICK_S of wall time."""
-
-    kind = "soak"  # not replay/demo: the runtime treats it as a live bus
-
-    def __init__(
-        self, bus: str, rate: float, duration: float, speed: float, heartbeat: bool
-    ) -> None:
-        super().__init__(f"soak:{bus}")
-        self.bus = bus
-        self.rate = rate
-        self.duration = duration
-        self.speed = speed
-        self.heartbeat = heartbeat
-        self.made = 0  # frames handed to the runtime
-        # 80 devices of 5 manufacturers and types; period = 80 / rate (10 ms at 8,000/s)
-        self.ids = [
-            (dtype << 24) | (mfr << 16) | (api << 6) | number
-            for number in range(1, 17)
-            for dtype, mfr, api in (
-                (2, 5, 0x2E0),
-                (2, 5, 0x2E1),
-                (2, 4, 0x010),
-                (8, 5, 0x064),
-                (9, 4, 0x060),
-            )
-        ]
-        self.payloads = [bytes([i, i ^ 0x5A, 0, 0, i, 0, 0x10, i]) for i in range(256)]
-
-    async def _stream(self) -> AsyncIterator[Sequence[Frame]]:
-        yield []  # active before the first frame, like an opened adapter
-        started = time.monotonic()
-        n = 0  # frames of the device round robin
-        hb = 0
-        ids, payloads, bus = self.ids, self.payloads, self.bus
-        count = len(ids)
-        step = 1.0 / self.rate
-        end = T0 + self.duration
-        while True:
-            due = min(T0 + (time.monotonic() - started) * self.speed, end)
-            batch: list[Frame] = []
-            # at most MAX_BATCH per wake-up, as a replay does: a consumer that falls
-            # behind shows up as a source behind the clock, not as a giant batch
-            while T0 + n * step < due and len(batch) < MAX_BATCH:
-                t = T0 + n * step
-                if self.heartbeat and T0 + hb * HEARTBEAT_PERIOD <= t:
-                    batch.append(
-                        Frame(T0 + hb * HEARTBEAT_PERIOD, bus, HEARTBEAT_ID, heartbeat(hb))
-                    )
-                    hb += 1
-                batch.append(Frame(t, bus, ids[n % count], payloads[(n // count) & 0xFF]))
-                n += 1
-            if batch:
-                self.made += len(batch)
-                yield batch
-            if due >= end and T0 + n * step >= end:
-                return
-            await asyncio.sleep(0 if len(batch) >= MAX_BATCH else TICK_S)
+# the pieces live_bench.py shares moved to live_common; these names stay importable
+__all__ = ["HEAD", "InjectingSource", "main", "rss_mb", "slope_per_minute", "soak"]
 
 
 # ---------------------------------------------------------------- clients (other process)
@@ -161,9 +84,10 @@ async def _reader(port: int, stop_at: float, subscribe: str | None) -> ClientRep
             seq: int | None = None
             while time.monotonic() < stop_at:
                 try:
-                    text = await asyncio.wait_for(ws.recv(), max(0.05, stop_at - time.monotonic()))
+                    raw = await asyncio.wait_for(ws.recv(), max(0.05, stop_at - time.monotonic()))
                 except TimeoutError:
                     break
+                text = raw if isinstance(raw, str) else raw.decode()  # the server sends text
                 # type and seq lead every message (the server splices seq in): read
                 # them off the front instead of parsing a 200 KB delta 15 times a tick,
                 # so this process measures the server rather than its own JSON parser
@@ -200,46 +124,11 @@ async def _reader(port: int, stop_at: float, subscribe: str | None) -> ClientRep
 def _stalled(port: int, stop_at: float) -> ClientReport:
     """Handshake, subscribe to the biggest view, then never read (a phone in a pocket)."""
     report = ClientReport("stalled")
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
-    sock.settimeout(20)
-    try:
-        sock.connect(("127.0.0.1", port))
-        key = base64.b64encode(os.urandom(16)).decode()
-        sock.sendall(
-            (
-                f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
-                f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                "Sec-WebSocket-Version: 13\r\n\r\n"
-            ).encode()
-        )
-        head = b""
-        while b"\r\n\r\n" not in head:
-            chunk = sock.recv(1)
-            if not chunk:
-                raise ConnectionError("closed during the handshake")
-            head += chunk
-        payload = b'{"type":"subscribe","bus":"can_s0"}'
-        mask = os.urandom(4)
-        sock.sendall(
-            bytes([0x81, 0x80 | len(payload)])
-            + mask
-            + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
-        )
-        time.sleep(max(0.0, stop_at - time.monotonic()))
-        # was it disconnected meanwhile? (reading now drains what the kernel kept)
-        sock.settimeout(0.5)
-        with contextlib.suppress(TimeoutError):
-            while True:
-                if not sock.recv(65536):
-                    report.closed_by_server = True
-                    break
-    except (ConnectionResetError, BrokenPipeError):
-        report.closed_by_server = True
-    except OSError as exc:
-        report.errors.append(f"{type(exc).__name__}: {exc}")
-    finally:
-        sock.close()
+    report.closed_by_server, error = stalled_client(
+        port, stop_at, "/ws", b'{"type":"subscribe","bus":"can_s0"}'
+    )
+    if error is not None:
+        report.errors.append(error)
     return report
 
 
@@ -271,27 +160,6 @@ class Options:
     delta_hz: float
     record: bool
     send_timeout: float
-
-
-def rss_mb() -> float:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    return 0.0
-
-
-def slope_per_minute(samples: list[tuple[float, float]]) -> float:
-    """Least-squares slope of (seconds, MB) in MB per minute."""
-    if len(samples) < 3:
-        return 0.0
-    n = len(samples)
-    mean_t = sum(t for t, _ in samples) / n
-    mean_v = sum(v for _, v in samples) / n
-    var = sum((t - mean_t) ** 2 for t, _ in samples)
-    if var == 0:
-        return 0.0
-    cov = sum((t - mean_t) * (v - mean_v) for t, v in samples)
-    return cov / var * 60.0
 
 
 async def soak(opts: Options, workdir: Path) -> dict[str, Any]:

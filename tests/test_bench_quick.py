@@ -10,7 +10,9 @@ import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 OURS = ("pipeline_bench.py", "analyze_bench.py")
-OTHERS = sorted(p.name for p in BENCH.glob("*_bench.py") if p.name not in OURS)
+# live_bench.py and browser_bench.py have their own quick tests (tests/test_*_bench_quick.py)
+OWN_TESTS = ("live_bench.py", "browser_bench.py")
+OTHERS = sorted(p.name for p in BENCH.glob("*_bench.py") if p.name not in (*OURS, *OWN_TESTS))
 
 
 def run(script: str, *args: str, timeout: float = 300) -> str:

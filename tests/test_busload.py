@@ -405,6 +405,51 @@ def test_fast_matches_reference_on_random_payloads() -> None:
         assert frame_bits(f) == reference_bits(f)
 
 
+# The monitor's plain-frame paths (busload "plain frames, fast" and "in bulk"): per
+# frame (plain_bits, plain_bits_function) and a list at a time (extended8_bits, numpy
+# over BULK_MIN frames, the per-frame function below it), all against the reference.
+ext_id = st.one_of(st.integers(0, 0x1FFFFFFF), st.sampled_from([0, 0x1FFFFFFF, 0x01011840]))
+payload8 = st.lists(payload_byte, min_size=8, max_size=8).map(bytes)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.booleans(),
+    st.integers(0, 0x1FFFFFFF),
+    st.integers(0, 8).flatmap(lambda n: st.lists(payload_byte, min_size=n, max_size=n)),
+)
+def test_plain_paths_match_reference(ext: bool, arb: int, payload: list[int]) -> None:
+    arb &= 0x1FFFFFFF if ext else 0x7FF
+    data = bytes(payload)
+    expected = reference_bits(frame(arb, data, is_extended=ext))[0]
+    assert busload.plain_bits(arb, ext, data) == expected
+    assert busload.plain_bits_function(arb, ext, len(data))(data) == expected
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.tuples(ext_id, payload8), min_size=0, max_size=3 * busload.BULK_MIN),
+)
+def test_bulk_extended8_matches_reference(pairs: list[tuple[int, bytes]]) -> None:
+    ids = [arb for arb, _ in pairs]
+    payloads = [data for _, data in pairs]
+    expected = [reference_bits(frame(arb, data))[0] for arb, data in pairs]
+    assert busload.extended8_bits(ids, payloads) == expected
+    assert busload.extended8_total(ids, payloads) == sum(expected)
+
+
+def test_bulk_extended8_numpy_path_on_random_frames() -> None:
+    rng = random.Random(77)
+    ids = [rng.getrandbits(29) for _ in range(2000)] + [0, 0x1FFFFFFF] * 10
+    payloads = [rng.randbytes(8) for _ in range(2000)] + [bytes(8), b"\xff" * 8] * 10
+    expected = [
+        reference_bits(frame(arb, data))[0] for arb, data in zip(ids, payloads, strict=True)
+    ]
+    assert busload.extended8_bits(ids, payloads) == expected  # numpy (2020 >= BULK_MIN)
+    few = busload.BULK_MIN - 1
+    assert busload.extended8_bits(ids[:few], payloads[:few]) == expected[:few]  # Python
+
+
 # ============================================================================
 # Against the facts (frc-can-facts.md section 3)
 # ============================================================================

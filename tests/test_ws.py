@@ -35,9 +35,10 @@ from canwatch.api.ws import WsClient
 from canwatch.config import Settings
 from canwatch.live import LiveRuntime
 from canwatch.sources.bus import LiveBusSource, parse_bus_spec
-from canwatch.sources.demo import DemoSource
+from canwatch.sources.demo import DemoSource, write_demo_log
 from tests.scenario import HEARTBEAT, heartbeat_payload
 from tests.test_api import SPARK12, SPARK12_STATUS1, replay_settings, wait_until, write_robot_log
+from tests.test_live_patches import apply_devices
 
 SERVER_MESSAGE: TypeAdapter[Any] = TypeAdapter(ServerMessage)
 _SCHEMA = protocol_json_schema()
@@ -75,7 +76,8 @@ def runtime_of(app: FastAPI) -> LiveRuntime:
 
 
 class Reducer:
-    """Applies snapshot + deltas like the dashboard: replace by key / name / bus / seq."""
+    """Applies snapshot + deltas like the dashboard: replace by key / name / bus / seq,
+    device patches merged (tests.test_live_patches.merge_device)."""
 
     def __init__(self) -> None:
         self.seq: int | None = None
@@ -86,6 +88,7 @@ class Reducer:
         self.alarms: list[dict[str, Any]] = []
         self.events: dict[int, dict[str, Any]] = {}
         self.deltas = 0
+        self.patches = 0
 
     def apply(self, msg: dict[str, Any]) -> None:
         if msg["type"] == "snapshot":
@@ -101,7 +104,8 @@ class Reducer:
             assert msg["seq"] == self.seq + 1, "gap in seq"
             self.seq = msg["seq"]
             self.deltas += 1
-            self.devices.update({d["key"]: d for d in msg["devices"]})
+            apply_devices(self.devices, msg)
+            self.patches += len(msg["device_patches"])
             self.buses.update({b["name"]: b for b in msg["buses"]})
             self.match.update({m["bus"]: m for m in msg["match"]})
             if "sources" in msg:
@@ -126,24 +130,31 @@ async def next_of(ws: ClientConnection, kind: str, timeout: float = 5.0) -> dict
 
 
 # ---------------------------------------------------------------- snapshot + deltas
-async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path) -> None:
+@pytest.mark.parametrize("robot", ["small", "demo"])
+async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot: str) -> None:
     log = tmp_path / "robot.log"
-    write_robot_log(log)  # 3 s of log time, replayed at 2x
-    settings = replay_settings(tmp_path, log, speed=2.0)
+    if robot == "small":
+        write_robot_log(log)  # 3 s of log time, replayed at 2x
+        speed = 2.0
+    else:  # the demo robot: ~20 devices with decoded signals, patches over many ticks
+        write_demo_log(log, 20.0, seed=5)
+        speed = 5.0
+    settings = replay_settings(tmp_path, log, speed=speed)
     app = create_app(settings)
     runtime = runtime_of(app)
     async with live_server(app, settings) as port:
         reducer = Reducer()
         async with websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws:
             hello = await receive(ws)
-            assert hello["type"] == "hello" and hello["protocol"] == 1
+            assert hello["type"] == "hello" and hello["protocol"] == 2
             assert hello["delta_hz"] == settings.delta_hz
             first = await receive(ws)
             assert first["type"] == "snapshot"
             reducer.apply(first)
             ticks_at_snapshot = runtime.tick_count
             done_at: float | None = None
-            while done_at is None or time.monotonic() - done_at < 1.5:
+            # counters-only updates: within 1 s, or 2 s after an off-slot status change
+            while done_at is None or time.monotonic() - done_at < 2.2:
                 reducer.apply(await receive(ws))
                 if done_at is None and runtime.sources_done:
                     done_at = time.monotonic()
@@ -157,6 +168,8 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path) -> Non
     # one delta per tick (empty ones too), none lost; at most two still in flight
     assert ticks - 2 <= reducer.deltas <= ticks + 1, (reducer.deltas, ticks)
     assert ticks >= 15
+    # devices after their first delta come as patches
+    assert reducer.patches >= (3 if robot == "small" else 25), reducer.patches
     for d in devices:
         got = reducer.devices[d["key"]]
         assert got == d, {k: (got[k], v) for k, v in d.items() if got[k] != v}
@@ -166,7 +179,8 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path) -> Non
     assert reducer.match == {m["bus"]: m for m in match}
     assert reducer.alarms == alarms
     assert reducer.events == {e["seq"]: e for e in events}
-    assert {e["kind"] for e in events} >= {"device_offline", "device_online"}
+    if robot == "small":
+        assert {e["kind"] for e in events} >= {"device_offline", "device_online"}
     assert reducer.sources["replay:robot.log"]["status"] == "stopped"
 
 
@@ -405,8 +419,10 @@ async def test_device_subscription_streams_changed_rows(tmp_path: Path) -> None:
             assert full["subscription"] == {"device_key": "can_s0/2/5/12"}
             assert sorted(r["id"] for r in full["rows"]) == sorted([SPARK12, SPARK12_STATUS1])
 
+            rows = {(r["bus"], r["id"], r["extended"]): r for r in full["rows"]}
             started = time.monotonic()
             frames_messages = 0
+            patched: list[dict[str, Any]] = []
             changed_seen: list[list[int]] = []
             n = 0
             while time.monotonic() - started < 2.0:
@@ -421,11 +437,20 @@ async def test_device_subscription_streams_changed_rows(tmp_path: Path) -> None:
                     if msg["type"] == "frames":
                         frames_messages += 1
                         assert {r["id"] for r in msg["rows"]} <= {SPARK12, SPARK12_STATUS1}
-                        changed_seen.extend(r["changed"] for r in msg["rows"] if r["id"] == SPARK12)
+                        for r in msg["rows"]:  # held rows come as patches: merge
+                            key = (r["bus"], r["id"], r["extended"])
+                            rows[key] = {**rows[key], **r}
+                            patched.append(r)
+                        changed_seen.extend(
+                            rows[k]["changed"] for k in rows if k[1] == SPARK12 and len(msg["rows"])
+                        )
                 await asyncio.sleep(0.005)
             elapsed = time.monotonic() - started
             assert 5 <= frames_messages <= 10 * elapsed + 1  # at most 10 per second
             assert changed_seen and changed_seen[-1] == [0]
+            # a patch carries the key and what changed: never the static error / fd flags
+            assert patched and all("error" not in r and "fd" not in r for r in patched)
+            assert {"count", "last_t", "data"} <= set(patched[-1])
 
             await ws.send('{"type": "unsubscribe"}')
             await ws.send('{"type": "ping"}')

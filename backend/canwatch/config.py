@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import ipaddress
 import json
+import re
 from pathlib import Path
 from typing import Annotated, Any
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+_IFNAME_RE = re.compile(r"[^\s/=-][^\s/=]{0,14}")
 DEMO_SOURCE_NOTE = "no source given: serving the built-in demo robot"
 
 
@@ -94,7 +96,28 @@ class Settings(BaseSettings):
     )
     max_clients: int = Field(default=64, ge=1, le=4096)
 
-    @field_validator("buses", "allowed_origins", mode="before")
+    # ---------------------------------------------------------------- bus health (Linux)
+    # Every `socketcan:` bus is polled with `ip -details -statistics -json link show dev
+    # CHANNEL` (canwatch.sources.netlink); nothing else is, unless listed in
+    # bus_health_extra (an interface read by another program, or a test's fake `ip`).
+    bus_health: bool = Field(
+        default=True, description="poll the kernel's CAN controller state and error counters"
+    )
+    bus_health_ip: str = Field(
+        default="ip", min_length=1, description="the iproute2 `ip` command (name or path)"
+    )
+    bus_health_extra: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="more buses to poll, BUS or BUS=INTERFACE (e.g. drive=can1)",
+    )
+    bus_health_interval: float = Field(
+        default=1.0, ge=0.05, le=60, allow_inf_nan=False, description="seconds between polls"
+    )
+    bus_health_timeout: float = Field(
+        default=2.0, gt=0, le=30, allow_inf_nan=False, description="kill a slower `ip` call"
+    )
+
+    @field_validator("buses", "allowed_origins", "bus_health_extra", mode="before")
     @classmethod
     def _lists(cls, value: Any) -> Any:
         return _split_list(value)
@@ -104,6 +127,25 @@ class Settings(BaseSettings):
     def _origins(cls, value: list[str]) -> list[str]:
         # Browsers send "scheme://host[:port]" with no path and no trailing slash.
         return [o.strip().rstrip("/").lower() for o in value if o.strip()]
+
+    @field_validator("bus_health_extra")
+    @classmethod
+    def _health_extra(cls, value: list[str]) -> list[str]:
+        for item in value:
+            name, _, iface = item.partition("=")
+            iface = iface.strip() if "=" in item else name.strip()
+            # a Linux interface name: at most 15 bytes, no blanks or slashes
+            if not name.strip() or not _IFNAME_RE.fullmatch(iface):
+                raise ValueError(f"bad bus_health_extra entry {item!r}: expected BUS or BUS=IFACE")
+        return [item.strip() for item in value]
+
+    def bus_health_extra_map(self) -> dict[str, str]:
+        """``bus_health_extra`` as bus name -> interface (the name itself when no ``=``)."""
+        out: dict[str, str] = {}
+        for item in self.bus_health_extra:
+            name, _, iface = item.partition("=")
+            out[name.strip()] = iface.strip() or name.strip()
+        return out
 
     @property
     def has_source(self) -> bool:

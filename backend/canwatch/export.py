@@ -47,6 +47,7 @@ import importlib
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -65,7 +66,7 @@ from canwatch.monitor.match import heartbeat_fields, sample_dict
 from canwatch.monitor.monitor import Monitor
 from canwatch.monitor.state import DeviceState
 from canwatch.pipeline import BATCH, Pipeline
-from canwatch.sources.readers import SUPPORTED_SUFFIXES, LogOpenError, LogReader, open_log
+from canwatch.sources.readers import SUPPORTED_SUFFIXES, LogOpenError, open_log
 from canwatch.spec import load_spec
 
 if TYPE_CHECKING:
@@ -128,6 +129,10 @@ class ExportError(Exception):
     """The export cannot be done; the message is one line, fit for the CLI."""
 
 
+class ExportCancelled(ExportError):
+    """``export_log``'s ``cancel`` event was set."""
+
+
 @dataclass
 class ExportStats:
     """What one export read and wrote."""
@@ -176,13 +181,17 @@ def export_log(
     monitor: Monitor | None = None,
     time_base: TimeBase = "relative",
     signals: bool = True,
+    cancel: threading.Event | None = None,
 ) -> ExportStats:
     """Read the log ``src`` and write it to ``out`` as ``fmt``.
 
     ``out`` must end in the format's suffix (``.wpilog``, ``.csv``, ``.log``, ``.asc``,
     ``.blf``) and, unless ``overwrite``, must not exist. ``monitor`` (csv, wpilog) lets
     the CLI pass its roster and thresholds; the default is the ``analyze`` default.
-    ``signals`` False leaves decoded device signals out. Raises :class:`ExportError`.
+    ``signals`` False leaves decoded device signals out. ``cancel``, set from another
+    thread, stops the export within a batch of frames (:class:`ExportCancelled`, no
+    file left behind): the server's way to stop a conversion nobody waits for any more.
+    Raises :class:`ExportError`.
     """
     started = time.monotonic()
     if fmt not in EXPORT_FORMATS:
@@ -216,10 +225,11 @@ def export_log(
 
     try:
         with reader:
+            frames: Iterable[Frame] = reader if cancel is None else _until(reader, cancel)
             if fmt == "log":
-                _write_candump(reader, stage(out), stats)
+                _write_candump(frames, stage(out), stats)
             elif fmt in ("asc", "blf"):
-                _write_python_can(reader, stage(out), stats)
+                _write_python_can(frames, stage(out), stats)
             else:
                 mon = monitor or Monitor(load_spec())
                 decoder = _SignalDecoder.load(mon) if signals else None
@@ -228,7 +238,7 @@ def export_log(
                 else:
                     sink = _WpilogSink(stage(out), stats, decoder, time_base, src)
                 try:
-                    _walk(reader, mon, sink, decoder)
+                    _walk(frames, mon, sink, decoder)
                 finally:
                     sink.close()
                 stats.devices = len(mon.devices)
@@ -252,6 +262,14 @@ def export_log(
 
 
 # ------------------------------------------------------------ frames -> frame files
+
+
+def _until(frames: Iterable[Frame], cancel: threading.Event) -> Iterator[Frame]:
+    """``frames``, checking ``cancel`` once per BATCH frames (costs nothing per frame)."""
+    for n, frame in enumerate(frames):
+        if not n % BATCH and cancel.is_set():
+            raise ExportCancelled("export cancelled")
+        yield frame
 
 
 def default_output(src: Path, fmt: ExportFormat) -> Path:
@@ -460,10 +478,12 @@ class _Sink(Protocol):
         """Release files (also after a failure)."""
 
 
-def _walk(reader: LogReader, monitor: Monitor, sink: _Sink, decoder: _SignalDecoder | None) -> None:
+def _walk(
+    frames: Iterable[Frame], monitor: Monitor, sink: _Sink, decoder: _SignalDecoder | None
+) -> None:
     pipeline = Pipeline(monitor)
     batch: list[Frame] = []
-    for frame in reader:
+    for frame in frames:
         batch.append(frame)
         if len(batch) >= BATCH:
             pipeline.feed(batch)

@@ -166,6 +166,16 @@ class RecordingInfo:
     path: Path
 
 
+@dataclass(frozen=True, slots=True)
+class RecordingFile:
+    """A listed recording as :meth:`RecordingStore.locate` finds it (no frame count)."""
+
+    name: str
+    path: Path
+    size: int
+    active: bool  # being written right now: not finished, not exportable
+
+
 class RecordingError(Exception):
     """A recording could not be started or stopped; the message is for the client."""
 
@@ -263,6 +273,30 @@ class RecordingStore:
         for info in self.list():
             if info.name == name:
                 return info
+        return None
+
+    def locate(self, name: str) -> RecordingFile | None:
+        """The listed recording called exactly ``name``, without counting its frames.
+
+        The same directory scan and filters as :meth:`list` (the name is never joined
+        as a path), but no line counting: cheap enough for the event loop, and what an
+        export needs to know before it starts.
+        """
+        try:
+            entries = list(os.scandir(self.directory))
+        except OSError:
+            return None
+        for entry in entries:
+            if entry.name != name or not _SAFE_NAME.match(entry.name):
+                continue
+            try:
+                if not entry.is_file(follow_symlinks=False):
+                    return None
+                st = entry.stat(follow_symlinks=False)
+            except OSError:
+                return None
+            active = self.active is not None and self.active.name == entry.name
+            return RecordingFile(entry.name, Path(entry.path), st.st_size, active)
         return None
 
     def _count(self, name: str, path: Path, size: int, mtime_ns: int) -> int:

@@ -10,18 +10,23 @@ friends, shared with ``canwatch analyze``); the models check and document them.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Final, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import MISSING, BaseModel, ConfigDict, Field
 from pydantic.json_schema import SkipJsonSchema, models_json_schema
 
-PROTOCOL_VERSION = 1
+#: 2: deltas carry devices already sent as ``device_patches`` (changed fields only).
+PROTOCOL_VERSION: Final = 2
 
 Severity = Literal["critical", "warning", "info"]
 Mode = Literal["disabled", "autonomous", "teleop", "test"]
 DeviceStatus = Literal["online", "offline", "missing"]
 BusStateName = Literal["ok", "warning", "bus_off", "unknown"]
 SourceStatusName = Literal["waiting", "connecting", "active", "error", "stopped"]
+#: The CAN controller's state as the Linux kernel reports it (``ip -details link``).
+CanStateName = Literal[
+    "error-active", "error-warning", "error-passive", "bus-off", "stopped", "unknown"
+]
 
 EventKind = Literal[
     "device_offline",
@@ -45,6 +50,17 @@ EventKind = Literal[
     "source_lost",
     "source_restored",
     "recording_failed",
+    # bus health from the operating system (SocketCAN, canwatch.sources.netlink)
+    "bus_health_state",
+    "bus_health_recovered",
+    "bus_health_bus_off",
+    "bus_health_error_passive",
+    "bus_health_restart",
+    "bus_health_tx_full",
+    "bus_health_rx_overrun",
+    "bus_health_rx_dropped",
+    "bus_health_unavailable",
+    "bus_health_available",
 ]
 #: Every event kind the server emits (the monitor's, plus the server's own);
 #: ``GET /api/events?kind=`` accepts exactly these.
@@ -115,11 +131,108 @@ class Device(_Model):
     load_share: float = Field(default=0.0, description="share of its bus's bits on the wire, 0..1")
 
 
+# ---------------------------------------------------------------- patches (deltas only)
+# A field left out of a patch did not change since the device's previous broadcast;
+# MISSING (not None: null is a value, e.g. a device that loses its roster name) marks
+# it, is left out of the JSON and keeps the field optional in the schema.
+SignalValue = float | int | bool | str
+
+
+class DeviceApiPatch(_Model):
+    """The changed fields of one api of a device. An api the device did not have at its
+    previous broadcast comes with every field (a whole ``DeviceApi``)."""
+
+    api_id: int = Field(description="which api: merge into the entry with this api_id")
+    api_class: int | MISSING = MISSING
+    api_index: int | MISSING = MISSING
+    frames: int | MISSING = MISSING
+    period_ms: float | MISSING | None = MISSING
+    rate_hz: float | MISSING | None = MISSING
+    last_data: str | MISSING = MISSING
+    last_t: float | MISSING = MISSING
+    arbitration_id: int | MISSING = MISSING
+    signals: dict[str, SignalValue | None] | MISSING = Field(
+        default=MISSING,
+        description="only the signals whose value changed; null: the signal is gone "
+        "(the payload no longer decodes it)",
+    )
+    units: dict[str, str | None] | MISSING = Field(
+        default=MISSING, description="only the changed units; null: gone"
+    )
+    expected_period_ms: float | MISSING | None = MISSING
+    load_share: float | MISSING = MISSING
+
+
+class DevicePatch(_Model):
+    """A device already broadcast: the CURRENT values of the fields that changed since
+    its previous broadcast (docs/protocol.md, "Device patches")."""
+
+    key: str = Field(description="which device: merge into the entry with this key")
+    bus: str | MISSING = MISSING
+    device_type: int | MISSING = MISSING
+    device_type_name: str | MISSING = MISSING
+    manufacturer: int | MISSING = MISSING
+    manufacturer_name: str | MISSING = MISSING
+    device_number: int | MISSING = MISSING
+    name: str | MISSING | None = MISSING
+    model: str | MISSING | None = MISSING
+    status: DeviceStatus | MISSING = MISSING
+    frames: int | MISSING = MISSING
+    first_seen: float | MISSING | None = MISSING
+    last_seen: float | MISSING | None = MISSING
+    frames_per_s: float | MISSING = MISSING
+    outages: int | MISSING = MISSING
+    longest_outage_ms: float | MISSING | None = MISSING
+    apis: list[DeviceApiPatch] | MISSING = Field(
+        default=MISSING, description="only the changed apis, merged by api_id"
+    )
+    load_share: float | MISSING = MISSING
+
+
 class BusErrors(_Model):
     bus_error: int
     bus_off: int
     controller: int
     other: int
+
+
+class DriverStationCounters(_Model):
+    """The four CAN counters of the FRC Driver Station's diagnostics, from the kernel."""
+
+    bus_off: int = Field(description="times the controller went bus-off")
+    tx_full: int = Field(description="frames the kernel could not send (transmit dropped)")
+    receive: int | None = Field(description="receive error counter (REC); null: not readable")
+    transmit: int | None = Field(description="transmit error counter (TEC); null: not readable")
+
+
+class BusHealth(_Model):
+    """The operating system's view of one SocketCAN bus (``ip -details -statistics link``).
+
+    Counters are cumulative since the interface was created and null until the first
+    good reading. When the latest poll failed, ``status`` is ``error``, ``state`` is
+    ``unknown`` and the counters are those of the last good reading.
+    """
+
+    interface: str = Field(description="the Linux network interface polled, e.g. can_s0")
+    status: Literal["ok", "error"] = Field(description="did the latest poll succeed")
+    error: str | None = Field(description="why the latest poll failed")
+    polled_at: float = Field(
+        description="wall-clock time of the poll that produced this content (unchanged "
+        "while polls read the same values)"
+    )
+    state: CanStateName
+    driver_station: DriverStationCounters | None
+    tec: int | None = Field(description="transmit error counter: >= 128 error-passive")
+    rec: int | None = Field(description="receive error counter")
+    restarts: int | None = Field(description="restarts after bus-off (restart-ms or by hand)")
+    rx_dropped: int | None = Field(description="received frames the kernel had no room for")
+    rx_overruns: int | None = Field(description="received frames lost: controller overrun")
+    bus_errors: int | None
+    error_warning: int | None = Field(description="times it entered error-warning")
+    error_passive: int | None = Field(description="times it entered error-passive")
+    up: bool | None = Field(description="the interface is administratively up")
+    bitrate: int | None = Field(description="the controller's configured bit rate")
+    restart_ms: int | None = Field(description="0: a bus-off bus stays off until restarted")
 
 
 class Bus(_Model):
@@ -132,6 +245,11 @@ class Bus(_Model):
     bitrate: int
     errors: BusErrors
     state: BusStateName
+    health: BusHealth | None = Field(
+        default=None,
+        description="the OS's controller state and counters; null when the OS has none "
+        "(replay, demo, non-SocketCAN interfaces, bus health off)",
+    )
 
 
 class Match(_Model):
@@ -213,6 +331,23 @@ class FrameRow(_Model):
     fd: bool
 
 
+class FrameRowPatch(_Model):
+    """A row this client already holds: its key (bus, id, extended) and the fields that
+    changed since the row was last sent to this client."""
+
+    bus: str
+    id: int
+    extended: bool
+    dlc: int | MISSING = MISSING
+    data: str | MISSING = MISSING
+    changed: list[int] | MISSING = MISSING
+    period_ms: float | MISSING | None = MISSING
+    count: int | MISSING = MISSING
+    last_t: float | MISSING = MISSING
+    error: bool | MISSING = MISSING
+    fd: bool | MISSING = MISSING
+
+
 # ---------------------------------------------------------------- WebSocket: server -> client
 def _absent(value: object) -> bool:
     return value is None
@@ -222,7 +357,7 @@ class Hello(_Model):
     type: Literal["hello"] = "hello"
     server: Literal["canwatch"] = "canwatch"
     version: str
-    protocol: Literal[1] = 1
+    protocol: Literal[2] = PROTOCOL_VERSION
     spec_revision: str
     delta_hz: float
 
@@ -247,7 +382,13 @@ class Delta(_Model):
         default=None, exclude_if=_absent, description="left out when no source changed"
     )
     buses: list[Bus]
-    devices: list[Device]
+    devices: list[Device] = Field(
+        description="devices this delta stream has not carried before, in full (replace by key)"
+    )
+    device_patches: list[DevicePatch] = Field(
+        description="devices already carried: only what changed since their previous "
+        "broadcast (merge by key)"
+    )
     match: list[Match]
     alarms: list[Alarm] | None = Field(description="the complete active list when it changed")
     events: list[Event] = Field(description="new events, and folded ones again (same seq)")
@@ -265,7 +406,10 @@ class Frames(_Model):
     seq: int = Field(description="counts frames messages to this client (its own sequence)")
     t: float | None
     subscription: Subscription
-    rows: list[FrameRow]
+    rows: list[FrameRow | FrameRowPatch] = Field(
+        description="rows new to this client whole, the others as patches (merge by "
+        "bus + id + extended)"
+    )
 
 
 class Pong(_Model):
@@ -324,7 +468,7 @@ class Health(_Model):
     status: Literal["ok"] = "ok"
     server: Literal["canwatch"] = "canwatch"
     version: str
-    protocol: Literal[1] = 1
+    protocol: Literal[2] = PROTOCOL_VERSION
     spec_revision: str
     uptime_s: float
     t: float | None = Field(description="log time now")
@@ -360,8 +504,9 @@ def protocol_json_schema() -> dict[str, Any]:
     ``type``; ``rest`` maps each REST path to its response object.
     """
     objects: list[type[BaseModel]] = [
-        DeviceRef, MatchContext, DeviceApi, Device, BusErrors, Bus, Match, Event, Alarm,
-        Source, FrameRow, Subscription,
+        DeviceRef, MatchContext, DeviceApi, Device, DeviceApiPatch, DevicePatch, BusErrors, DriverStationCounters,
+        BusHealth, Bus, Match, Event, Alarm,
+        Source, FrameRow, FrameRowPatch, Subscription,
         Hello, Snapshot, Delta, Frames, Pong, ErrorMessage,
         SubscribeRequest, UnsubscribeRequest, ResyncRequest, PingRequest,
         Recording, Health, RawFrame, ErrorResponse,

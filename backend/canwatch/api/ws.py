@@ -7,6 +7,9 @@ up: newest wins, and nothing it is behind on is worth sending. A send that has n
 finished after ``ws_send_timeout`` (10 s) means the client is stuck: it is
 disconnected. So a phone that stops reading slows neither ingestion nor other clients.
 
+Frames messages are built per client, so their rows can be patches over exactly what
+this client was sent (``_row_patches``): a held row carries its key and what changed.
+
 Client messages are small JSON objects; a bad one (not JSON, unknown type, oversize,
 bad fields) gets ``{"type":"error"}`` and the connection stays open. A client that
 keeps sending junk, or floods, is closed with 1008.
@@ -30,7 +33,14 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from canwatch.api import schemas
 from canwatch.api.deps import origin_allowed
 from canwatch.config import Settings
-from canwatch.live import FramesTick, FrameView, LiveRuntime, SerializedDelta
+from canwatch.live import (
+    FRAME_ROW_KEY,
+    FramesTick,
+    FrameView,
+    LiveRuntime,
+    SerializedDelta,
+    frame_row_patch,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -90,6 +100,8 @@ class WsClient:
         self._wants_snapshot = False
         self._snapshot_tick = -1  # deltas of this tick or older are in the snapshot
         self._frames_full = True  # next frames message carries the whole view
+        # rows as last queued to this client, by (bus, id, extended): the patch base
+        self._rows_sent: dict[tuple[Any, ...], dict[str, Any]] = {}
         self._recent: list[float] = []
         self._errors: list[float] = []
 
@@ -100,7 +112,7 @@ class WsClient:
         view = self.view
         if view is not None and frames is not None and not self._wants_snapshot:
             full = self._frames_full
-            rows = self.runtime.frame_rows(view, None if full else frames)
+            rows = self._row_patches(self.runtime.frame_rows(view, None if full else frames), full)
             if rows or full:
                 self._frames_full = False
                 self.frames_seq += 1
@@ -113,6 +125,26 @@ class WsClient:
                     }
                 )
                 self._offer(message.model_dump_json())
+
+    def _row_patches(self, rows: list[dict[str, Any]], full: bool) -> list[dict[str, Any]]:
+        """Rows this client holds go as patches (changed fields only); new ones whole.
+
+        Per client (frames messages are), so the base is exactly what it was queued; a
+        dropped queue sets ``_frames_full`` and the next message starts over in full.
+        """
+        sent = self._rows_sent
+        if full:
+            sent.clear()
+        out = []
+        for row in rows:
+            key = tuple(row[k] for k in FRAME_ROW_KEY)
+            previous = sent.get(key)
+            sent[key] = row
+            if previous is None:
+                out.append(row)
+            elif (patch := frame_row_patch(previous, row)) is not None:
+                out.append(patch)
+        return out
 
     def request_snapshot(self) -> None:
         if not self._wants_snapshot:

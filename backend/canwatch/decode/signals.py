@@ -46,12 +46,13 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Final, Literal
-
-import jsonschema
+from typing import TYPE_CHECKING, Any, Final, Literal
 
 from canwatch.decode.can_id import decode_id
 from canwatch.spec import shared_dir
+
+if TYPE_CHECKING:  # imported when a spec is validated: analyze of built-ins never needs it
+    import jsonschema
 
 Value = float | int | bool | str
 ByteOrder = Literal["little_endian", "big_endian"]
@@ -423,6 +424,8 @@ def builtin_frames_dir() -> Path:
 
 @lru_cache(maxsize=1)
 def _validator() -> jsonschema.Draft202012Validator:
+    import jsonschema
+
     schema_path = shared_dir() / "schema" / "frames.schema.json"
     with schema_path.open(encoding="utf-8") as f:
         schema = json.load(f)
@@ -546,9 +549,12 @@ def _label(path: Path) -> str:
     return str(path)
 
 
-def parse_device_spec(doc: Any, label: str) -> DeviceSpec:
-    """Validate one spec document (schema + semantic checks) and compile it."""
-    problems = _schema_problems(label, doc)
+def parse_device_spec(doc: Any, label: str, schema: bool = True) -> DeviceSpec:
+    """Validate one spec document (schema + semantic checks) and compile it.
+
+    ``schema=False`` skips the JSON Schema pass (the built-in files, which the tests
+    check against the schema; it saves about 0.1 s of every start-up)."""
+    problems = _schema_problems(label, doc) if schema else []
     if not problems:
         problems = _semantic_problems(label, doc)
     if problems:
@@ -585,7 +591,7 @@ def parse_device_spec(doc: Any, label: str) -> DeviceSpec:
     )
 
 
-def load_device_spec(path: Path) -> DeviceSpec:
+def load_device_spec(path: Path, schema: bool = True) -> DeviceSpec:
     label = _label(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -597,10 +603,10 @@ def load_device_spec(path: Path) -> DeviceSpec:
         raise FrameSpecError(
             [f"{label}: line {e.lineno} column {e.colno}: invalid JSON: {e.msg}"]
         ) from e
-    return parse_device_spec(doc, label)
+    return parse_device_spec(doc, label, schema)
 
 
-def load_spec_dir(directory: Path) -> list[DeviceSpec]:
+def load_spec_dir(directory: Path, schema: bool = True) -> list[DeviceSpec]:
     """Every ``*.json`` in ``directory`` (sorted by name); all problems reported at once."""
     if not directory.is_dir():
         raise FrameSpecError([f"{_label(directory)}: not a directory"])
@@ -609,7 +615,7 @@ def load_spec_dir(directory: Path) -> list[DeviceSpec]:
     seen: dict[tuple[int, int, str], str] = {}
     for path in sorted(directory.glob("*.json")):
         try:
-            dev = load_device_spec(path)
+            dev = load_device_spec(path, schema)
         except FrameSpecError as e:
             problems.extend(e.problems)
             continue
@@ -640,7 +646,8 @@ def _merge(groups: Iterable[list[DeviceSpec]]) -> list[DeviceSpec]:
 
 @lru_cache(maxsize=8)
 def _load(dirs: tuple[Path, ...]) -> FrameSpecRegistry:
-    return FrameSpecRegistry(_merge(load_spec_dir(d) for d in (builtin_frames_dir(), *dirs)))
+    builtin = load_spec_dir(builtin_frames_dir(), schema=False)
+    return FrameSpecRegistry(_merge([builtin, *(load_spec_dir(d) for d in dirs)]))
 
 
 def load_frame_specs(dirs: Sequence[Path] = ()) -> FrameSpecRegistry:

@@ -70,7 +70,9 @@ bit by bit loop costs 20-40 us per frame in Python. Here:
 - the monitor's hot path skips frame_bits for *plain* frames (Classical data frames
   with DLC = length, see "plain frames, fast" below): each id keeps its last payload's
   count and a function of the payload with its header folded in (unrolled for 8
-  bytes, ~1.5 us), and a never-seen id is stuffed from one integer, no bit loop.
+  bytes, ~1.5 us), and a never-seen id is stuffed from one integer, no bit loop;
+- and the most common of those, 8 bytes under a 29-bit id, it counts a list at a
+  time with numpy ("plain frames in bulk" below): ~0.25 us a frame instead of 3-5 us.
 
 Measured on the dev container (a Xeon where ``x + 1`` takes 22 ns, about 2.5x a
 desktop, shared with other jobs): 0.2-0.4 us/frame for repeated payloads, 4-6 us for
@@ -83,10 +85,10 @@ from __future__ import annotations
 import math
 import struct
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from canwatch.frame import CAN_EFF_MASK, CAN_SFF_MASK, Frame
 
@@ -495,6 +497,104 @@ def plain_bits_function(arb_id: int, extended: bool, length: int) -> Callable[[b
     if length == 8:
         return partial(_plain8, state << 16, crc << 1, fixed)
     return partial(_plain_short, state, crc, fixed)
+
+
+# ---------------------------------------------------------------- plain frames in bulk
+# The monitor's hot path hands every plain frame with a 29-bit id and 8 data bytes
+# that its per-id cache does not answer (97 % of a robot's frames, and every frame of a
+# bus of random ids) to these functions a list at a time (see Monitor.process). Over
+# BULK_MIN frames they count the list with numpy, ~0.25 us a frame instead of 3-5 us;
+# below it they call _plain_extended8 per frame (numpy's fixed cost, ~70 us a call,
+# would dominate). Both give the exact plain_bits() (the tests check them against the
+# bit-list reference).
+#
+# The 103 unstuffed bits SOF .. data, MSB first, as 7 chunks (row k of a 7 x n array):
+#
+#     row 0  (7 bits)  SOF=0 | ID 28..23
+#     row 1 (16 bits)  ID 22..18 | SRR=1 IDE=1 | ID 17..9
+#     row 2 (16 bits)  ID 8..0 | RTR=0 r1=0 r0=0 | DLC=8 (1000)
+#     rows 3-6         data bytes 0-1, 2-3, 4-5, 6-7
+#
+# - Stuffing is sequential: rows 1-6 go through a 16-bit step table one after another
+#   (``_next16``: the next state, pre-shifted << 16 so ``state | chunk`` is the next
+#   index; ``_count16``: the stuff bits of the step), row 0 through the 7-bit table from
+#   the idle state; the indices are kept and their counts gathered in one go.
+# - CRC-15 is linear and starts from 0, so it needs no chain: the register after all
+#   103 bits is the xor over the rows of (chunk followed by 16 x (6 - k) zero bits),
+#   one lookup per row in a 7 x 65536 position table (``_crc_at``).
+# - Then the CRC's own 15 bits are stuffed from the last state, as in plain_bits.
+
+BULK_MIN = 48  # frames; below this the per-frame Python path is faster
+
+
+class _BulkTables:
+    """numpy views of the tables above, built on first use (numpy loads in ~0.2 s)."""
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        stuff16 = np.frombuffer(_STUFF16, np.uint8)
+        self.next16 = (stuff16 & 7).astype(np.int32) << 16
+        self.count16 = stuff16 >> 3
+        start = np.frombuffer(_STUFF7, np.uint8)[_START << 7 : (_START + 1) << 7]
+        self.next7 = (start & 7).astype(np.int32) << 16
+        self.count7 = (start >> 3).astype(np.int32)
+        self.count15 = np.frombuffer(_STUFF15, np.uint8) >> 3
+        # row k: CRC of a 16-bit chunk followed by 16 x (6 - k) zero bits (row 6 is
+        # _CRC15_WORD itself; each row before it feeds one more zero word)
+        word = np.array(_CRC15_WORD, np.int32)
+        rows = [word]
+        for _ in range(6):
+            rows.append(word[rows[-1] << 1])
+        self.crc_at = np.concatenate(rows[::-1])
+        self.row_offset = (np.arange(7, dtype=np.int32) << 16)[:, None]
+        self.np = np
+
+
+_bulk_tables: _BulkTables | None = None
+
+
+def _bulk_extended8(ids: Sequence[int], payloads: Sequence[bytes]) -> Any:
+    """numpy array of plain_bits(i, True, d) (see above); every payload is 8 bytes."""
+    global _bulk_tables
+    tb = _bulk_tables
+    if tb is None:
+        tb = _bulk_tables = _BulkTables()
+    np = tb.np
+    take = np.take
+    n = len(ids)
+    arb = np.array(ids, np.int32)
+    rows = np.empty((7, n), np.int32)
+    rows[0] = arb >> 23
+    rows[1] = (arb >> 7 & 0xF800) | 0b11 << 9 | (arb >> 9 & 0x1FF)
+    rows[2] = (arb & 0x1FF) << 7 | 8
+    rows[3:] = np.frombuffer(b"".join(payloads), ">u2").reshape(n, 4).T
+    crc = np.bitwise_xor.reduce(take(tb.crc_at, rows + tb.row_offset), axis=0)
+    state = take(tb.next7, rows[0])
+    stuff = take(tb.count7, rows[0])
+    steps = rows[1:]  # becomes the 16-bit step indices, state | chunk, in place
+    for k in range(6):
+        index = steps[k]
+        np.bitwise_or(index, state, out=index)
+        state = take(tb.next16, index)
+    stuff += take(tb.count16, steps).sum(axis=0, dtype=np.int32)
+    stuff += take(tb.count15, state >> 1 | crc)
+    return stuff + _EXTENDED8_FIXED
+
+
+def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:
+    """``[plain_bits(i, True, d) for i, d in zip(ids, payloads)]``, all d 8 bytes long."""
+    if len(ids) < BULK_MIN:
+        return list(map(_plain_extended8, ids, payloads))
+    bits: list[int] = _bulk_extended8(ids, payloads).tolist()
+    return bits
+
+
+def extended8_total(ids: Sequence[int], payloads: Sequence[bytes]) -> int:
+    """``sum(extended8_bits(ids, payloads))``."""
+    if len(ids) < BULK_MIN:
+        return sum(map(_plain_extended8, ids, payloads))
+    return int(_bulk_extended8(ids, payloads).sum())
 
 
 # Memo of whole frames, two generations: hits come from `_recent`, or from `_older`

@@ -25,13 +25,15 @@ from canwatch.frame import Frame
 from canwatch.monitor.busload import (
     BusLoadMeter,
     LoadWindow,
+    extended8_bits,
+    extended8_total,
     frame_bits,
     plain_bits,
     plain_bits_function,
 )
 from canwatch.monitor.events import ActiveAlarms, Alarm, DeviceRef, EventLog, MatchContext, Severity
 from canwatch.monitor.match import BusMatch
-from canwatch.monitor.state import BusState, DeviceState, IdStats
+from canwatch.monitor.state import INTERVAL_RING, BusState, DeviceState, IdStats, median_side
 from canwatch.spec import SpecTables
 
 if TYPE_CHECKING:
@@ -95,10 +97,37 @@ def _plain_bits(stats: IdStats, frame: Frame) -> int:
     if frame.dlc != n or n > 8:
         return frame_bits(frame)[0]
     stats.bits_function = plain_bits_function(frame.arbitration_id, frame.is_extended, n)
-    stats.bits_length = n
+    stats.bits_length = stats.bits_dlc = n
     stats.bits_data = data
     stats.bits = stats.bits_function(data)
     return stats.bits
+
+
+def _flush_bits(bus: BusState) -> None:
+    """Count the frames the hot path left in ``bus``'s bulk lists (see Monitor.process).
+
+    Into the open load window, the bus's and each kept id's total (top talkers), and
+    the id's cache (the last payload of an id wins, as it would frame by frame).
+    """
+    load = bus.load
+    if bus.drop_ids:
+        load.nominal_bits += extended8_total(bus.drop_ids, bus.drop_data)
+        bus.drop_ids.clear()
+        bus.drop_data.clear()
+    kept = bus.bulk_stats
+    if kept:
+        payloads = bus.bulk_data
+        counts = extended8_bits([s.arbitration_id for s in kept], payloads)
+        total = sum(counts)
+        load.nominal_bits += total
+        bus.total_bits += total
+        for stats, data, bits in zip(kept, payloads, counts, strict=True):
+            stats.total_bits += bits
+            stats.bits = bits
+            stats.bits_data = data
+            stats.bits_dlc = 8
+        kept.clear()
+        payloads.clear()
 
 
 class Monitor:
@@ -133,6 +162,8 @@ class Monitor:
         self._roster_checked: set[str] = set()
         self._unexpected_seen: set[str] = set()
         self._roster_buses = roster.buses() if roster else set()
+        # IdStats.short_intervals counts intervals with 3 x interval <= this
+        self._short_limit = self.settings.offline_after
 
     # ------------------------------------------------------------------ hot path
     def process(self, frames: Sequence[Frame]) -> None:
@@ -144,8 +175,17 @@ class Monitor:
         id whose bit count is cached or cheap (see busload's plain frames), from an
         online device that breaks no silence. Anything else goes to the methods that
         hold the full logic (_device_frame, _count_bits, _plain_bits, ...).
+
+        Bulk bit counting: a plain frame with a 29-bit id and 8 data bytes whose count
+        the id's cache does not hold (most new payloads, every frame of an id over the
+        cap) is only counted as a frame here; its bits are counted with the others of
+        its bus in one busload.extended8_bits call (_flush_bits), before the bus's load
+        window closes and when this call ends. So every sum is exact at both points,
+        the only ones where anything reads them.
         """
         buses = self.buses
+        cap = self.settings.max_ids_per_bus
+        short_limit = self._short_limit
         for frame in frames:
             bus = buses.get(frame.bus)
             t = frame.timestamp
@@ -159,6 +199,8 @@ class Monitor:
             bus.frames += 1
             load = bus.load
             if not t < load.window_end:  # BusLoadMeter.add's roll, only when it can close
+                if bus.bulk_stats or bus.drop_ids:
+                    _flush_bits(bus)  # the frames of the window that may close
                 closed = load.advance(t)
                 if closed:
                     self._windows_closed(bus, closed)
@@ -172,37 +214,73 @@ class Monitor:
             ids = bus.ids if frame.is_extended else bus.std_ids
             stats = ids.get(arb)
             if stats is None:
-                stats = self._new_id(bus, frame, ids)
-                if stats is None:
-                    _count_bits(load, frame)  # not kept, but it was on the wire
+                # _new_id's cap check first, inline: a bus of random ids lands here
+                if len(bus.ids) + len(bus.std_ids) < cap:
+                    stats = self._new_id(bus, frame, ids)
+                else:
+                    bus.ids_dropped += 1
+                if stats is None:  # not kept, but it was on the wire
+                    data = frame.data
+                    if (
+                        frame.dlc == 8
+                        and len(data) == 8
+                        and frame.is_extended
+                        and not (frame.is_fd or frame.is_remote)
+                    ):
+                        bus.drop_ids.append(arb)  # bulk: counted by _flush_bits
+                        bus.drop_data.append(data)
+                        load.frames += 1
+                    else:
+                        _count_bits(load, frame)
                     continue
             data = frame.data
 
             # Bits on the wire (BusLoadMeter.add's sums). A plain frame (busload.py)
-            # repeating the id's last counted payload reuses its count; a new payload
-            # of the usual length costs one call of the id's bits_function.
+            # repeating the id's last counted payload reuses its count; a new 8-byte
+            # payload of a 29-bit id is left for the bulk count (see above); another
+            # plain payload of the usual length costs one call of the id's bits_function.
             if frame.is_fd or frame.is_remote:
                 bits = _count_bits(load, frame)
+                stats.total_bits += bits  # this id's share of the bus (top talkers)
+                bus.total_bits += bits
             else:
                 dlc = frame.dlc
-                if data == stats.bits_data and dlc == stats.bits_length:
+                if data == stats.bits_data and dlc == stats.bits_dlc:
                     bits = stats.bits
+                elif dlc == 8 and len(data) == 8 and frame.is_extended:
+                    bus.bulk_stats.append(stats)  # counted by _flush_bits
+                    bus.bulk_data.append(data)
+                    bits = 0
                 elif dlc == stats.bits_length == len(data):
                     bits = stats.bits_function(data)
                     stats.bits = bits
                     stats.bits_data = data
+                    stats.bits_dlc = dlc
                 else:
                     bits = _plain_bits(stats, frame)
-                load.nominal_bits += bits
+                if bits:
+                    load.nominal_bits += bits
+                    stats.total_bits += bits  # this id's share of the bus (top talkers)
+                    bus.total_bits += bits
                 load.frames += 1
-            stats.total_bits += bits  # this id's share of the bus (top talkers)
-            bus.total_bits += bits
 
             # the id's counters (IdStats), inline
             if stats.frames:
                 dt = t - stats.last_t
                 if dt >= 0.0:
-                    stats.intervals.append(dt)
+                    # the ring, and its counts of short intervals (see IdStats)
+                    intervals = stats.intervals
+                    if len(intervals) == INTERVAL_RING:  # the append drops the oldest
+                        old = intervals[0]
+                        if 3.0 * old <= short_limit:
+                            stats.short_intervals -= 1
+                        if old < stats.fast_limit:
+                            stats.fast_intervals -= 1
+                    intervals.append(dt)
+                    if 3.0 * dt <= short_limit:
+                        stats.short_intervals += 1
+                    if dt < stats.fast_limit:
+                        stats.fast_intervals += 1
                     stats.last_t = t
                     if dt > stats.gap_limit:  # inf unless the spec gives a period
                         self._frame_gap(bus, stats, t, dt)
@@ -238,6 +316,9 @@ class Monitor:
                     self._heartbeat(bus, t, data)
             elif frame.is_extended and arb >> 16 == 0:
                 self._broadcast(bus, frame)  # type 0, manufacturer 0
+        for bus in buses.values():
+            if bus.bulk_stats or bus.drop_ids:
+                _flush_bits(bus)
         self.frames += len(frames)
 
     def _device_frame(self, device: DeviceState, t: float) -> None:
@@ -294,6 +375,7 @@ class Monitor:
             )
             if period is not None:
                 stats.expected_period = period[0] / 1000.0
+                stats.fast_limit = TOO_FAST_RATIO * stats.expected_period
                 stats.gap_limit = GAP_PERIODS * period[1] / 1000.0
         ids[arb] = stats
         if device is not None:
@@ -319,7 +401,8 @@ class Monitor:
         Runs at the device's frames 1..31 and then every THRESHOLD_REFRESH-th. Each
         median is a sort, so the id that set the threshold last time is tried first:
         if 3 x its period is within offline_after, the max is offline_after whatever
-        the other ids' periods are, and they need no sort.
+        the other ids' periods are, and they need no sort. Nor does that id, mostly:
+        its count of short intervals decides (median_side).
         """
         n = device.frames
         self._check_too_fast(device)
@@ -329,8 +412,15 @@ class Monitor:
         floor = self.settings.offline_after
         first = device.threshold_api
         if first is not None:
-            p = first.median_period()
-            if p is not None and 3.0 * p <= floor:
+            short = (
+                median_side(len(first.intervals), first.short_intervals)
+                if floor == self._short_limit
+                else None
+            )
+            if short is None:
+                p = first.median_period()
+                short = p is not None and 3.0 * p <= floor
+            if short:
                 device.judged = True
                 device.threshold = floor
                 return
@@ -351,6 +441,11 @@ class Monitor:
         for stats in device.apis.values():
             expected = stats.expected_period
             if expected is None or stats.too_fast or len(stats.intervals) < 16:
+                continue
+            # the count of fast intervals decides without a sort, unless undecided
+            if stats.fast_limit == TOO_FAST_RATIO * expected and (
+                median_side(len(stats.intervals), stats.fast_intervals) is False
+            ):
                 continue
             period = stats.median_period()
             if period is not None and period < TOO_FAST_RATIO * expected:
@@ -404,6 +499,8 @@ class Monitor:
         if now - bus.last_scan < SCAN_INTERVAL:
             return
         bus.last_scan = now
+        if bus.bulk_stats or bus.drop_ids:  # (process() leaves none; for safety)
+            _flush_bits(bus)
         closed = bus.load.advance(now)
         if closed:
             self._windows_closed(bus, closed)

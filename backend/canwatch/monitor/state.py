@@ -8,6 +8,7 @@ is capped, so garbage traffic cannot grow memory without limit.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -34,11 +35,14 @@ class IdStats:
         "arbitration_id",
         "bits",
         "bits_data",
+        "bits_dlc",
         "bits_function",
         "bits_length",
         "changed",
         "device",
         "expected_period",
+        "fast_intervals",
+        "fast_limit",
         "fields",
         "first_t",
         "frames",
@@ -50,6 +54,7 @@ class IdStats:
         "last_data",
         "last_t",
         "prev_data",
+        "short_intervals",
         "too_fast",
         "total_bits",
     )
@@ -75,10 +80,17 @@ class IdStats:
         self.prev_data = b""
         # the ring of recent intervals: a deque drops the oldest itself
         self.intervals: deque[float] = deque(maxlen=INTERVAL_RING)
+        # How many of those intervals are short enough for two median checks, kept up
+        # to date by the monitor as the ring turns, so the checks need no sort (see
+        # median_side): 3 x interval <= short_limit (the monitor's offline_after), and
+        # interval < fast_limit (TOO_FAST_RATIO x the spec period; -inf without one).
+        self.short_intervals = 0
+        self.fast_intervals = 0
+        self.fast_limit = -math.inf
         self.changed = True  # dirty flag for the live frame view
         # Bus-load cache of the monitor's hot path, for plain frames (busload.py):
-        # bits_function(data) counts a payload of bits_length bytes; bits is the count
-        # for the payload bits_data (bits_length == -1: nothing cached yet).
+        # bits is the count of the frame (bits_data, DLC bits_dlc), -1: nothing cached;
+        # bits_function(data) counts a payload of bits_length bytes (-1: none built).
         self.bits_function: Callable[[bytes], int] = _nothing_cached
         # period checks against the frame spec (None / inf: no spec, no check)
         self.total_bits = 0  # every bit of this id on the wire so far (top talkers)
@@ -87,6 +99,7 @@ class IdStats:
         self.too_fast = False
         self.bits_length = -1
         self.bits_data = b""
+        self.bits_dlc = -1
         self.bits = 0
 
     def median_period(self) -> float | None:
@@ -104,6 +117,28 @@ class IdStats:
         if len(prev) != len(cur):
             return list(range(len(cur)))
         return [i for i in range(len(cur)) if cur[i] != prev[i]]
+
+
+def median_side(n: int, below: int) -> bool | None:
+    """Is the median of ``n`` values below a limit, when ``below`` of them are?
+
+    "Below" must be monotone (every value below the limit sorts before every value
+    that is not): then the median (the middle value, or the mean of the two middle
+    ones) is below iff more than half are, and is not iff fewer than half are, or
+    exactly half for odd ``n``. None: undecided (``n`` even, the two middle values on
+    either side of the limit, or no values), take the median.
+
+    For a mean of two middle values a and b: fl((a + b) / 2) lies between a and b in
+    floating point too (both bounds are representable and rounding is monotone), so
+    with both below a limit of the forms used here (3.0 * x <= c, x < c) so is the
+    mean, and with neither below, neither is the mean.
+    """
+    mid = n >> 1
+    if below > mid:
+        return True
+    if below < mid or n & 1:
+        return False
+    return None
 
 
 class DeviceState:
@@ -179,3 +214,11 @@ class BusState:
     state: str = "ok"
     last_scan: float = float("-inf")
     dirty: bool = True
+    # Plain 8-byte frames with 29-bit ids whose bits are not counted yet: the monitor
+    # counts them a list at a time (busload.extended8_bits) before the load window
+    # closes and at the end of each Monitor.process call. Kept ids (their IdStats and
+    # payloads), and ids over the cap (id and payload, counted into the load only).
+    bulk_stats: list[IdStats] = field(default_factory=list)
+    bulk_data: list[bytes] = field(default_factory=list)
+    drop_ids: list[int] = field(default_factory=list)
+    drop_data: list[bytes] = field(default_factory=list)

@@ -498,6 +498,7 @@ class BusHealthPoller:
         self.latest: dict[str, BusHealth] = {}
         self.errors: dict[str, str] = {}
         self.polls = 0
+        self.last_poll_t: float | None = None  # ``clock()`` time of the latest poll
 
     def command(self, bus: str) -> list[str]:
         return [self.ip, "-details", "-statistics", "-json", "link", "show", "dev", bus]
@@ -526,6 +527,7 @@ class BusHealthPoller:
         )
         t = self._clock()
         self.polls += 1
+        self.last_poll_t = t
         changes: list[BusHealthChange] = []
         for bus, result in zip(self.buses, results, strict=True):
             if isinstance(result, BaseException):
@@ -572,13 +574,23 @@ class BusHealthPoller:
             )
         ]
 
-    async def run(self, on_changes: Callable[[list[BusHealthChange]], None]) -> None:
-        """Poll every ``interval`` s (on the monotonic clock) until cancelled."""
+    async def run(
+        self,
+        on_changes: Callable[[list[BusHealthChange]], None],
+        on_poll: Callable[[float], None] | None = None,
+    ) -> None:
+        """Poll every ``interval`` s (on the monotonic clock) until cancelled.
+
+        ``on_changes`` gets each poll's changes (when there are any), then ``on_poll``
+        the poll's time after every poll: counters such as TEC move without a change.
+        """
         next_poll = time.monotonic()
         while True:
             changes = await self.poll_once()
             if changes:
                 on_changes(changes)
+            if on_poll is not None and self.last_poll_t is not None:
+                on_poll(self.last_poll_t)
             next_poll += self.interval
             delay = next_poll - time.monotonic()
             if delay < 0:  # a slow poll: skip the missed slots rather than burst

@@ -36,12 +36,13 @@ from dataclasses import dataclass, field
 from itertools import islice
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO, Final, TextIO, cast
-
-import can
-from can.io.generic import MessageReader
+from typing import TYPE_CHECKING, BinaryIO, Final, TextIO, cast
 
 from canwatch.frame import CAN_EFF_MASK, CAN_ERR_FLAG, CAN_SFF_MASK, Frame
+
+if TYPE_CHECKING:  # python-can is imported when a non-candump log is opened (~0.1 s)
+    import can
+    from can.io.generic import MessageReader
 
 logger = logging.getLogger(__name__)
 
@@ -334,10 +335,16 @@ class CandumpLogReader(LogReader):
                 # A block is at most BATCH_FRAMES lines: its frames, consumed before the
                 # next block is parsed, die young, which keeps the cyclic GC cheap.
                 for start in range(0, len(chunk_lines), BATCH_FRAMES):
+                    block = chunk_lines[start : start + BATCH_FRAMES]
+                    fast = _plain_block(block, ids, buses)
+                    if fast is not None:
+                        line_number += len(block)
+                        yield fast, []
+                        continue
                     frames: list[Frame] = []
                     bad_lines: list[tuple[int, int, str]] = []
                     append = frames.append
-                    for line in chunk_lines[start : start + BATCH_FRAMES]:
+                    for line in block:
                         line_number += 1
                         parts = line.split()
                         # Fast path, inlined because it runs a million times per log: a
@@ -418,6 +425,99 @@ class CandumpLogReader(LogReader):
             stats.mark_truncated(f"after line {line_number}: {_describe_exception(exc)}")
         finally:
             self.close()
+
+
+# ------------------------------------------------------------ candump: whole blocks
+# A block of plain lines, the whole of a robot's log: "(%010d.%06d) bus id#data" with a
+# classic payload (0..8 bytes), id and bus tokens already in the caches. The line loop
+# above parses such a line in ~2.7 us, a fifth of it float() of the timestamp (17
+# digits: CPython's correctly rounded strtod takes its slow path). _plain_block parses
+# the block without it and reads the timestamps all at once with numpy:
+#
+#     "(1773502200.000352)"  cols 0 and 18 parens, 11 the dot, the rest 16 digits
+#     N = 1773502200000352   the digits as one integer (int64)
+#     t = N / 1e6            exactly float("1773502200.000352"): N < 2**53 and 1e6
+#                            are exact doubles, so the one IEEE division is the
+#                            correctly rounded decimal (Clinger's fast path)
+#
+# Any other line (new id or bus token, FD, remote, comment, bad line, odd timestamp)
+# makes it return None and the block goes through the line loop, which has the full
+# grammar: the same frames either way (tests check both paths agree).
+
+_STAMP_LENGTH: Final = 19
+_STAMP_DIGITS: Final = (*range(1, 11), *range(12, 18))
+
+
+def _plain_block(
+    lines: list[bytes],
+    ids: dict[bytes, tuple[int, bool, bool]],
+    buses: dict[bytes, str],
+) -> list[Frame] | None:
+    """The frames of a block of plain lines, or None if any line is not one (above)."""
+    if len(lines) < 64:  # numpy's fixed cost; the line loop is as fast here
+        return None
+    unhexlify = binascii.unhexlify
+    new_frame = Frame.__new__
+    frames: list[Frame] = []
+    stamps: list[bytes] = []
+    append = frames.append
+    add_stamp = stamps.append
+    for line in lines:
+        parts = line.split()
+        if len(parts) != 3:
+            return None
+        stamp, bus_token, body = parts
+        id_token, hash_mark, payload = body.partition(b"#")
+        ident = ids.get(id_token)
+        bus = buses.get(bus_token)
+        if ident is None or bus is None or not hash_mark or len(stamp) != _STAMP_LENGTH:
+            return None
+        try:
+            data = unhexlify(payload)
+        except ValueError:  # binascii.Error: FD, remote, len8_dlc suffix, junk
+            return None
+        if len(data) > 8:
+            return None
+        # as in _blocks: every field set (the timestamp below), no dataclass __init__
+        frame = new_frame(Frame)
+        frame.bus = bus
+        frame.arbitration_id = ident[0]
+        frame.data = data
+        frame.is_extended = ident[1]
+        frame.is_error = ident[2]
+        frame.is_remote = False
+        frame.is_fd = False
+        frame.bitrate_switch = False
+        frame.dlc = len(data)
+        append(frame)
+        add_stamp(stamp)
+    times = _stamp_times(stamps)
+    if times is None:
+        return None
+    for frame, t in zip(frames, times, strict=True):
+        frame.timestamp = t
+    return frames
+
+
+def _stamp_times(stamps: list[bytes]) -> list[float] | None:
+    """float(s[1:-1]) of each 19-byte stamp "(dddddddddd.dddddd)", or None if any is
+    not of that form or past 2**53 microseconds (see above)."""
+    import numpy as np
+
+    table = np.frombuffer(b"".join(stamps), np.uint8).reshape(len(stamps), _STAMP_LENGTH)
+    digits = table[:, _STAMP_DIGITS] - np.uint8(48)  # a non-digit wraps above 9
+    if (
+        (digits > 9).any()
+        or (table[:, 0] != 40).any()  # "("
+        or (table[:, 11] != 46).any()  # "."
+        or (table[:, 18] != 41).any()  # ")"
+    ):
+        return None
+    micros = digits.astype(np.int64) @ (10 ** np.arange(15, -1, -1, dtype=np.int64))
+    if int(micros.max()) > 2**53:
+        return None
+    times: list[float] = (micros / 1e6).tolist()
+    return times
 
 
 class _BadLine(Exception):
@@ -691,6 +791,8 @@ class PythonCanLogReader(LogReader):
         self._reader: MessageReader | None = self._open_reader()
 
     def _open_reader(self) -> MessageReader:
+        import can
+
         path, suffix = self.path, self.suffix
         if suffix == ".db":
             return _open_sqlite(path)
@@ -848,4 +950,6 @@ def _open_sqlite(path: Path) -> MessageReader:
         raise LogOpenError(f"{path}: unreadable SQLite database ({exc})") from None
     if row is None:
         raise LogOpenError(f"{path}: SQLite database has no 'messages' table (python-can format)")
+    import can
+
     return can.SqliteReader(str(path))

@@ -1,9 +1,11 @@
-<!-- One bus: state, load, error counters and its history chart. -->
+<!-- One bus: state, OS controller health, load, error counters and its history chart. -->
 <script lang="ts">
   import type { Bus } from '../lib/protocol';
   import type { BusSeries } from '../lib/bus-history';
+  import { busHeadline } from '../lib/bus-health';
   import { formatBitrate, formatCount, formatPercent, formatRate } from '../lib/format';
   import BusChart from './BusChart.svelte';
+  import BusHealthPanel from './BusHealthPanel.svelte';
 
   interface Props {
     bus: Bus;
@@ -13,22 +15,18 @@
 
   let { bus, series, theme }: Props = $props();
 
-  const STATE: Record<Bus['state'], { cls: string; label: string }> = {
-    ok: { cls: 'ok', label: 'OK' },
-    warning: { cls: 'warn', label: 'WARNING' },
-    bus_off: { cls: 'crit', label: 'BUS OFF' },
-    unknown: { cls: 'off', label: 'UNKNOWN' },
-  };
-  const st = $derived(STATE[bus.state] ?? { cls: 'off', label: String(bus.state) });
+  // the worse of the frames' verdict and the OS controller's state
+  const st = $derived(busHeadline(bus));
   const errorTotal = $derived(bus.errors.bus_error + bus.errors.bus_off + bus.errors.controller + bus.errors.other);
 </script>
 
-<section class="bus panel" aria-labelledby="bus-{bus.name}" data-testid="bus-card">
+<section class="bus panel" class:crit={st.tone === 'crit'} aria-labelledby="bus-{bus.name}" data-testid="bus-card">
   <header>
     <h2 id="bus-{bus.name}" class="section-title mono">{bus.name}</h2>
-    <span class="chip {st.cls}" data-testid="bus-state">{st.label}</span>
+    <span class="chip {st.tone}" data-testid="bus-state">{st.label}</span>
     <span class="muted">{formatBitrate(bus.bitrate)}</span>
   </header>
+  <BusHealthPanel health={bus.health} bus={bus.name} />
   <dl class="stats">
     <div><dt>Frames/s</dt><dd>{formatRate(bus.frames_per_s)}</dd></div>
     <div><dt>Utilization</dt><dd class:hot={bus.utilization > 0.8}>{formatPercent(bus.utilization)}</dd></div>
@@ -48,6 +46,7 @@
 
 <style>
   .bus { padding: 12px; display: grid; gap: 10px; min-width: 0; }
+  .bus.crit { border: 2px solid var(--crit-solid); }
   header { display: flex; flex-wrap: wrap; gap: 10px; align-items: center; }
   dl { margin: 0; display: grid; grid-template-columns: repeat(auto-fill, minmax(9.5ch, 1fr)); gap: 6px 14px; }
   dt { font-size: 0.75rem; color: var(--muted); text-transform: uppercase; letter-spacing: 0.04em; }

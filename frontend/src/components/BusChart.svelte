@@ -2,9 +2,68 @@
   Frames/s and utilization of one bus over the last minutes (uPlot: small, fast,
   canvas). x is "seconds ago" so the axis reads the same in a replay and live.
 -->
+<script module lang="ts">
+  // Charts are built one per animation frame: five buses' uPlot set-ups (style reads,
+  // canvas creation, the first draw) in one click task made a 60-70 ms long task when
+  // switching to the Buses tab (bench/browser_bench.py, profiled).
+  const queue: Array<() => void> = [];
+  let queued = false;
+
+  function nextFrame(run: () => void): void {
+    if (typeof requestAnimationFrame === 'function') requestAnimationFrame(run);
+    else setTimeout(run, 0);
+  }
+
+  function drain(): void {
+    queue.shift()?.();
+    if (queue.length > 0) nextFrame(drain);
+    else queued = false;
+  }
+
+  /** Run `build` in a later frame, one build per frame; returns a cancel function. */
+  function scheduleBuild(build: () => void): () => void {
+    let live = true;
+    queue.push(() => {
+      if (live) build();
+    });
+    if (!queued) {
+      queued = true;
+      nextFrame(drain);
+    }
+    return () => {
+      live = false;
+    };
+  }
+
+  interface Palette {
+    text: string;
+    grid: string;
+    fps: string;
+    util: string;
+  }
+
+  // Colours read from CSS once per theme, not once per chart (each read forces style).
+  let palette: { theme: string; colours: Palette } | null = null;
+
+  function coloursFor(el: HTMLElement, theme: string): Palette {
+    if (palette?.theme === theme) return palette.colours;
+    const style = getComputedStyle(el);
+    const css = (name: string, fallback: string) => style.getPropertyValue(name).trim() || fallback;
+    const colours = {
+      text: css('--muted', '#999'),
+      grid: css('--border', '#333'),
+      fps: css('--info', '#79b8ff'),
+      util: css('--warn', '#f0b429'),
+    };
+    palette = { theme, colours };
+    return colours;
+  }
+</script>
+
 <script lang="ts">
   import uPlot from 'uplot';
   import 'uplot/dist/uPlot.min.css';
+  import { untrack } from 'svelte';
   import type { BusSeries } from '../lib/bus-history';
 
   interface Props {
@@ -24,23 +83,9 @@
     return [s.t.map((t) => t - last), s.framesPerS, s.utilization];
   }
 
-  function css(name: string, fallback: string): string {
-    if (!host) return fallback;
-    return getComputedStyle(host).getPropertyValue(name).trim() || fallback;
-  }
-
-  // Build (and rebuild on theme change) the chart; uPlot owns its canvas.
-  $effect(() => {
-    void theme;
-    const el = host;
-    if (!el || typeof HTMLCanvasElement === 'undefined') return;
-    const text = css('--muted', '#999');
-    const grid = css('--border', '#333');
-    const fps = css('--info', '#79b8ff');
-    const util = css('--warn', '#f0b429');
-    const width = Math.max(200, el.clientWidth || 600);
-    const axis = { stroke: text, grid: { stroke: grid, width: 1 }, ticks: { stroke: grid, width: 1 } };
-    const opts: uPlot.Options = {
+  function options(width: number, colours: Palette): uPlot.Options {
+    const axis = { stroke: colours.text, grid: { stroke: colours.grid, width: 1 }, ticks: { stroke: colours.grid, width: 1 } };
+    return {
       width,
       height: 200,
       // Labels only: the current values are printed beside the chart already.
@@ -61,25 +106,47 @@
       ],
       series: [
         { label: 'seconds ago' },
-        { label: 'frames/s', scale: 'fps', stroke: fps, width: 2, points: { show: false }, value: (_u, v) => (v == null ? '—' : v.toFixed(0)) },
-        { label: 'util %', scale: 'util', stroke: util, width: 2, points: { show: false }, value: (_u, v) => (v == null ? '—' : `${v.toFixed(1)} %`) },
+        { label: 'frames/s', scale: 'fps', stroke: colours.fps, width: 2, points: { show: false }, value: (_u, v) => (v == null ? '—' : v.toFixed(0)) },
+        { label: 'util %', scale: 'util', stroke: colours.util, width: 2, points: { show: false }, value: (_u, v) => (v == null ? '—' : `${v.toFixed(1)} %`) },
       ],
     };
-    let c: uPlot;
-    try {
-      c = new uPlot(opts, toData(series), el);
-    } catch {
-      return; // no canvas (jsdom): the numbers beside the chart still tell the story
-    }
-    chart = c;
+  }
+
+  // Build (and rebuild on theme change) the chart; uPlot owns its canvas. The width
+  // comes from the ResizeObserver (no forced layout); the build waits its frame.
+  $effect(() => {
+    const currentTheme = theme;
+    const el = host;
+    if (!el || typeof HTMLCanvasElement === 'undefined') return;
+    let c: uPlot | null = null;
+    let width = 0;
+    let cancel: (() => void) | null = null;
+    const build = () => {
+      try {
+        // the newest data at build time; later changes arrive through setData below
+        c = new uPlot(options(width, coloursFor(el, currentTheme)), untrack(() => toData(series)), el);
+      } catch {
+        return; // no canvas (jsdom): the numbers beside the chart still tell the story
+      }
+      chart = c;
+    };
     const ro =
       typeof ResizeObserver !== 'undefined'
-        ? new ResizeObserver(() => c.setSize({ width: Math.max(200, el.clientWidth), height: 200 }))
+        ? new ResizeObserver((entries) => {
+            width = Math.max(200, entries[0]?.contentRect.width || 600);
+            if (c) c.setSize({ width, height: 200 });
+            else cancel ??= scheduleBuild(build);
+          })
         : null;
-    ro?.observe(el);
+    if (ro) ro.observe(el);
+    else {
+      width = Math.max(200, el.clientWidth || 600);
+      cancel = scheduleBuild(build);
+    }
     return () => {
+      cancel?.();
       ro?.disconnect();
-      c.destroy();
+      c?.destroy();
       chart = null;
     };
   });

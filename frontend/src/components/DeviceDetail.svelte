@@ -12,6 +12,7 @@
     formatApiId,
     formatCount,
     formatLogTime,
+    formatPercent,
     formatPeriod,
     formatRate,
     formatSignal,
@@ -68,6 +69,7 @@
     <div><dt>Model</dt><dd>{device.model ?? '—'}</dd></div>
     <div><dt>Device number</dt><dd>{device.device_number}</dd></div>
     <div><dt>Frames</dt><dd>{formatCount(device.frames)} · {formatRate(device.frames_per_s)}</dd></div>
+    <div><dt>Bus share</dt><dd data-testid="device-load-share">{formatPercent(device.load_share)} <span class="muted">of {device.bus} bits</span></dd></div>
     <div><dt>First seen</dt><dd>{device.first_seen === null ? 'never' : formatLogTime(device.first_seen)}</dd></div>
     <div><dt>Last seen</dt><dd>{ago(device.last_seen)}</dd></div>
     <div><dt>Outages</dt><dd>{device.outages} <span class="muted">(longest {formatAge(device.longest_outage_ms)})</span></dd></div>
@@ -87,7 +89,8 @@
             <span class="mono id" title="api id">{formatApiId(api.api_id)}</span>
             <span>class {api.api_class} · index {api.api_index}</span>
             <span>{formatRate(api.rate_hz)}</span>
-            <span>period {formatPeriod(api.period_ms)}</span>
+            <span>period {formatPeriod(api.period_ms)}{#if api.expected_period_ms != null}<span class="muted"> (spec {formatPeriod(api.expected_period_ms)})</span>{/if}</span>
+            <span title="share of the bus's bits on the wire">{formatPercent(api.load_share)} of bus</span>
             <span class="muted">{formatCount(api.frames)} frames · {ago(api.last_t)}</span>
           </div>
           <div class="payload mono" aria-label="Last payload">

@@ -1,17 +1,23 @@
 <!--
-  Phone: theme and sound behind one 44 px button, so the four tabs keep their width.
-  Closes on Escape, on a click outside and after a choice.
+  Phone: theme, sound and recordings behind one 44 px button, so the four tabs keep
+  their width; on a wide screen (theme and sound have their own buttons there) it holds
+  only Recordings. Closes on Escape, on a click outside and after a choice.
 -->
 <script lang="ts">
+  import type { RecordingsState } from '../lib/recordings';
+  import RecordingsDialog from './RecordingsDialog.svelte';
+
   interface Props {
-    soundOn: boolean;
-    theme: 'dark' | 'light';
-    onToggleSound: () => void;
-    onToggleTheme: () => void;
+    soundOn?: boolean;
+    theme?: 'dark' | 'light';
+    onToggleSound?: () => void;
+    onToggleTheme?: () => void;
+    loadRecordings?: () => Promise<RecordingsState>; // tests: no network
   }
 
-  let { soundOn, theme, onToggleSound, onToggleTheme }: Props = $props();
+  let { soundOn = false, theme = 'dark', onToggleSound, onToggleTheme, loadRecordings }: Props = $props();
   let open = $state(false);
+  let showRecordings = $state(false);
   let root: HTMLDivElement | undefined = $state();
 
   $effect(() => {
@@ -47,15 +53,25 @@
   </button>
   {#if open}
     <div class="pop panel">
-      <button type="button" aria-pressed={soundOn} data-testid="sound-toggle" onclick={() => { onToggleSound(); open = false; }}>
-        Alarm sound: {soundOn ? 'ON' : 'off'}
-      </button>
-      <button type="button" data-testid="theme-toggle" onclick={() => { onToggleTheme(); open = false; }}>
-        {theme === 'dark' ? 'Light theme' : 'Dark theme'}
+      {#if onToggleSound}
+        <button type="button" aria-pressed={soundOn} data-testid="sound-toggle" onclick={() => { onToggleSound(); open = false; }}>
+          Alarm sound: {soundOn ? 'ON' : 'off'}
+        </button>
+      {/if}
+      {#if onToggleTheme}
+        <button type="button" data-testid="theme-toggle" onclick={() => { onToggleTheme(); open = false; }}>
+          {theme === 'dark' ? 'Light theme' : 'Dark theme'}
+        </button>
+      {/if}
+      <button type="button" data-testid="recordings-open" onclick={() => { showRecordings = true; open = false; }}>
+        Recordings…
       </button>
     </div>
   {/if}
 </div>
+{#if showRecordings}
+  <RecordingsDialog onClose={() => (showRecordings = false)} load={loadRecordings} />
+{/if}
 
 <style>
   .menu { position: relative; }

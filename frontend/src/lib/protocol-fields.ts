@@ -8,16 +8,21 @@ import type {
   Alarm,
   Bus,
   BusErrors,
+  BusHealth,
   DeltaMsg,
   Device,
   DeviceApi,
+  DeviceApiPatch,
+  DevicePatch,
   DeviceRef,
   FrameRow,
+  FrameRowPatch,
   FramesMsg,
   HelloMsg,
   Match,
   MatchContext,
   SnapshotMsg,
+  DriverStationCounters,
   Source,
 } from './protocol';
 
@@ -39,10 +44,19 @@ const DEVICE = [
   'device_number', 'name', 'model', 'status', 'frames', 'first_seen', 'last_seen',
   'frames_per_s', 'outages', 'longest_outage_ms', 'apis', 'load_share',
 ] as const; // prettier-ignore
+/** A patch has every field of its object (all but the key optional). */
+const DEVICE_API_PATCH = DEVICE_API;
+const DEVICE_PATCH = DEVICE;
 const BUS_ERRORS = ['bus_error', 'bus_off', 'controller', 'other'] as const;
+const DRIVER_STATION = ['bus_off', 'tx_full', 'receive', 'transmit'] as const;
+const BUS_HEALTH = [
+  'interface', 'status', 'error', 'polled_at', 'state', 'driver_station', 'tec', 'rec', 'restarts',
+  'rx_dropped', 'rx_overruns', 'bus_errors', 'error_warning', 'error_passive', 'up', 'bitrate',
+  'restart_ms',
+] as const; // prettier-ignore
 const BUS = [
   'name', 'frames', 'error_frames', 'frames_per_s', 'utilization', 'utilization_peak', 'bitrate',
-  'errors', 'state',
+  'errors', 'state', 'health',
 ] as const; // prettier-ignore
 const MATCH = [
   't', 'bus', 'match_time', 'match_number', 'replay_number', 'red_alliance', 'enabled',
@@ -56,21 +70,27 @@ const SOURCE = ['name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last
 const FRAME_ROW = [
   'bus', 'id', 'extended', 'dlc', 'data', 'changed', 'period_ms', 'count', 'last_t', 'error', 'fd',
 ] as const; // prettier-ignore
+const FRAME_ROW_PATCH = FRAME_ROW;
 const HELLO = ['type', 'server', 'version', 'protocol', 'spec_revision', 'delta_hz'] as const;
 const SNAPSHOT = ['type', 'seq', 't', 'sources', 'buses', 'devices', 'match', 'alarms', 'events'] as const;
-const DELTA = SNAPSHOT;
+const DELTA = [...SNAPSHOT, 'device_patches'] as const;
 const FRAMES = ['type', 'seq', 't', 'subscription', 'rows'] as const;
 
 check<Exactly<DeviceRef, typeof DEVICE_REF>>();
 check<Exactly<MatchContext, typeof MATCH_CONTEXT>>();
 check<Exactly<DeviceApi, typeof DEVICE_API>>();
 check<Exactly<Device, typeof DEVICE>>();
+check<Exactly<DeviceApiPatch, typeof DEVICE_API_PATCH>>();
+check<Exactly<DevicePatch, typeof DEVICE_PATCH>>();
 check<Exactly<BusErrors, typeof BUS_ERRORS>>();
+check<Exactly<DriverStationCounters, typeof DRIVER_STATION>>();
+check<Exactly<BusHealth, typeof BUS_HEALTH>>();
 check<Exactly<Bus, typeof BUS>>();
 check<Exactly<Match, typeof MATCH>>();
 check<Exactly<Alarm, typeof ALARM>>();
 check<Exactly<Source, typeof SOURCE>>();
 check<Exactly<FrameRow, typeof FRAME_ROW>>();
+check<Exactly<FrameRowPatch, typeof FRAME_ROW_PATCH>>();
 check<Exactly<HelloMsg, typeof HELLO>>();
 check<Exactly<SnapshotMsg, typeof SNAPSHOT>>();
 check<Exactly<DeltaMsg, typeof DELTA>>();
@@ -82,13 +102,18 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   MatchContext: MATCH_CONTEXT,
   DeviceApi: DEVICE_API,
   Device: DEVICE,
+  DeviceApiPatch: DEVICE_API_PATCH,
+  DevicePatch: DEVICE_PATCH,
   BusErrors: BUS_ERRORS,
+  DriverStationCounters: DRIVER_STATION,
+  BusHealth: BUS_HEALTH,
   Bus: BUS,
   Match: MATCH,
   Event: EVENT,
   Alarm: ALARM,
   Source: SOURCE,
   FrameRow: FRAME_ROW,
+  FrameRowPatch: FRAME_ROW_PATCH,
   Hello: HELLO,
   Snapshot: SNAPSHOT,
   Delta: DELTA,

@@ -1,5 +1,5 @@
 /**
- * TypeScript mirror of the canwatch wire protocol, version 1 (docs/protocol.md).
+ * TypeScript mirror of the canwatch wire protocol, version 2 (docs/protocol.md).
  *
  * The backend's pydantic models (backend/canwatch/api/schemas.py) are the source of
  * truth; field names here are spelled exactly as on the wire (snake_case) so a message
@@ -7,13 +7,16 @@
  * (frame timestamps), never the browser's clock.
  */
 
-export const PROTOCOL_VERSION = 1;
+/** 2: deltas carry devices already sent as `device_patches` (changed fields only). */
+export const PROTOCOL_VERSION = 2;
 
 export type Mode = 'disabled' | 'autonomous' | 'teleop' | 'test';
 export type Severity = 'critical' | 'warning' | 'info';
 export type DeviceStatus = 'online' | 'offline' | 'missing';
 export type BusState = 'ok' | 'warning' | 'bus_off' | 'unknown';
 export type SourceStatus = 'waiting' | 'connecting' | 'active' | 'error' | 'stopped';
+/** The CAN controller's state as the Linux kernel reports it (bus health). */
+export type CanState = 'error-active' | 'error-warning' | 'error-passive' | 'bus-off' | 'stopped' | 'unknown';
 
 /** Identifies a device inside events and alarms (no counters). */
 export interface DeviceRef {
@@ -80,11 +83,73 @@ export interface Device {
   load_share: number;
 }
 
+/**
+ * The changed fields of one api in a device patch, merged into the api with this
+ * `api_id`; an api the device did not have before comes with every field.
+ * `signals`/`units` hold only the changed names; null means the name is gone.
+ */
+export interface DeviceApiPatch extends Partial<Omit<DeviceApi, 'api_id' | 'signals' | 'units'>> {
+  api_id: number;
+  signals?: Record<string, number | string | boolean | null>;
+  units?: Record<string, string | null>;
+}
+
+/**
+ * A device already sent: the CURRENT values of the fields that changed since its
+ * previous broadcast (a left-out field did not change). Merged into the device with
+ * this `key`; `apis` lists only the changed apis.
+ */
+export interface DevicePatch extends Partial<Omit<Device, 'key' | 'apis'>> {
+  key: string;
+  apis?: DeviceApiPatch[];
+}
+
 export interface BusErrors {
   bus_error: number;
   bus_off: number;
   controller: number;
   other: number;
+}
+
+/** The Driver Station's four CAN counters, read from the kernel. */
+export interface DriverStationCounters {
+  /** Times the controller went bus-off. */
+  bus_off: number;
+  /** Frames the kernel could not send (transmit dropped). */
+  tx_full: number;
+  /** Receive error counter (REC); null when the driver cannot read it. */
+  receive: number | null;
+  /** Transmit error counter (TEC): >= 128 error-passive, > 255 bus-off. */
+  transmit: number | null;
+}
+
+/**
+ * The operating system's view of one SocketCAN bus (`ip -details -statistics link`).
+ * Counters are cumulative and null until the first good reading; when the latest
+ * poll failed, status is 'error', state 'unknown' and the counters the last known.
+ */
+export interface BusHealth {
+  /** The Linux interface polled, e.g. "can_s0". */
+  interface: string;
+  status: 'ok' | 'error';
+  /** Why the latest poll failed. */
+  error: string | null;
+  /** WALL-CLOCK time of the poll that produced this content (SocketCAN's clock). */
+  polled_at: number;
+  state: CanState;
+  driver_station: DriverStationCounters | null;
+  tec: number | null;
+  rec: number | null;
+  restarts: number | null;
+  rx_dropped: number | null;
+  rx_overruns: number | null;
+  bus_errors: number | null;
+  error_warning: number | null;
+  error_passive: number | null;
+  up: boolean | null;
+  bitrate: number | null;
+  /** 0: a bus-off bus stays off until restarted by hand. */
+  restart_ms: number | null;
 }
 
 export interface Bus {
@@ -98,6 +163,8 @@ export interface Bus {
   bitrate: number;
   errors: BusErrors;
   state: BusState;
+  /** OS controller state and counters; null for replay, demo, non-SocketCAN buses. */
+  health: BusHealth | null;
 }
 
 /** The latest universal heartbeat of one bus (raw fields as decoded). */
@@ -186,6 +253,16 @@ export interface FrameRow {
   fd: boolean;
 }
 
+/**
+ * A row this client already holds: its key (bus, id, extended) and the fields that
+ * changed since the row was last sent to it. Rows new to the client come whole.
+ */
+export interface FrameRowPatch extends Partial<Omit<FrameRow, 'bus' | 'id' | 'extended'>> {
+  bus: string;
+  id: number;
+  extended: boolean;
+}
+
 /** The server accepts exactly one of the two (backend api/ws.py). */
 export interface Subscription {
   bus?: string | null;
@@ -224,7 +301,10 @@ export interface DeltaMsg {
   /** The complete list; left out when no source changed. */
   sources?: Source[];
   buses: Bus[];
+  /** Devices this delta stream never carried: in full (replace by key). */
   devices: Device[];
+  /** Devices already carried: only the fields that changed (merge by key). */
+  device_patches: DevicePatch[];
   match: Match[];
   /** The complete active list when it changed, else null. */
   alarms: Alarm[] | null;
@@ -238,7 +318,8 @@ export interface FramesMsg {
   seq: number;
   t: number | null;
   subscription: Subscription;
-  rows: FrameRow[];
+  /** Rows new to this client whole, the others as patches (merge by frameKey). */
+  rows: (FrameRow | FrameRowPatch)[];
 }
 
 export interface ErrorMsg {

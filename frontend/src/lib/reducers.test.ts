@@ -1,6 +1,9 @@
 import { describe, expect, it } from 'vitest';
+import type { Device, DeviceApi, DeviceApiPatch, DevicePatch } from './protocol';
 import {
+  applyApiPatch,
   applyDelta,
+  applyDevicePatch,
   applyFrames,
   applySnapshot,
   emptyFrames,
@@ -10,7 +13,7 @@ import {
   MAX_EVENTS,
   pruneFrames,
 } from './reducers';
-import { alarm, bus, delta, device, event, frameRow, framesMsg, match, snapshot, T0 } from '../test/fixtures';
+import { alarm, api, bus, delta, device, event, frameRow, framesMsg, match, snapshot, T0 } from '../test/fixtures';
 
 describe('applySnapshot', () => {
   it('indexes devices by key, buses by name, match by bus', () => {
@@ -169,5 +172,125 @@ describe('frames', () => {
     expect(kept).toBe(s);
     const pruned = pruneFrames(s, T0 + 12, () => 10);
     expect([...pruned.rows.values()].map((r) => r.id)).toEqual([2]);
+  });
+});
+
+/** What the server sends: the fields of `next` that differ from `prev` (live.py's device_patch). */
+function diffApi(prev: DeviceApi, next: DeviceApi): DeviceApiPatch {
+  const out: Record<string, unknown> = { api_id: next.api_id };
+  for (const [k, v] of Object.entries(next)) {
+    if (k === 'signals' || k === 'units') {
+      const before = prev[k] as Record<string, unknown>;
+      const now = v as Record<string, unknown>;
+      const named: Record<string, unknown> = {};
+      for (const [n, x] of Object.entries(now)) if (before[n] !== x) named[n] = x;
+      for (const n of Object.keys(before)) if (!(n in now)) named[n] = null;
+      if (Object.keys(named).length) out[k] = named;
+    } else if (JSON.stringify((prev as unknown as Record<string, unknown>)[k]) !== JSON.stringify(v)) out[k] = v;
+  }
+  return out as unknown as DeviceApiPatch;
+}
+
+function diffDevice(prev: Device, next: Device): DevicePatch {
+  const out: Record<string, unknown> = { key: next.key };
+  for (const [k, v] of Object.entries(next)) {
+    if (k === 'apis') {
+      const before = new Map(prev.apis.map((a) => [a.api_id, a]));
+      const apis = next.apis
+        .map((a) => (before.has(a.api_id) ? diffApi(before.get(a.api_id)!, a) : a))
+        .filter((a) => Object.keys(a).length > 1);
+      if (apis.length) out.apis = apis;
+    } else if (JSON.stringify((prev as unknown as Record<string, unknown>)[k]) !== JSON.stringify(v)) out[k] = v;
+  }
+  return out as unknown as DevicePatch;
+}
+
+describe('device patches', () => {
+  const before = device({
+    apis: [
+      api({ api_id: 0x60, signals: { applied_output: 0.1, faults: 0 }, units: { applied_output: '%' } }),
+      api({ api_id: 0x61, signals: { velocity: 0, temperature: 30 } }),
+    ],
+  });
+  const after = device({
+    status: 'offline',
+    frames: 1500,
+    last_seen: T0 + 1,
+    name: 'left drive',
+    apis: [
+      api({ api_id: 0x60, frames: 150, signals: { applied_output: 0.5 }, units: {} }), // faults gone
+      api({ api_id: 0x61, signals: { velocity: 120.5, temperature: 30, current: 4 }, last_data: 'ff' }),
+      api({ api_id: 0x62, frames: 1, signals: { position: 3 } }), // a new api, in full
+    ],
+  });
+
+  it('a patch over the snapshot entry equals the full entry', () => {
+    const patch = diffDevice(before, after);
+    expect(patch).not.toHaveProperty('model'); // unchanged fields stay out
+    expect(applyDevicePatch(before, patch)).toEqual({ value: after, unknown: 0, missingBase: false });
+  });
+
+  it('merges apis by api_id and keeps them sorted, a new one added whole', () => {
+    const patch: DevicePatch = { key: before.key, apis: [api({ api_id: 0x5f }), { api_id: 0x61, frames: 7 }] };
+    const r = applyDevicePatch(before, patch).value;
+    expect(r.apis.map((a) => a.api_id)).toEqual([0x5f, 0x60, 0x61]);
+    expect(r.apis[2]).toEqual({ ...before.apis[1], frames: 7 });
+    expect(r.apis[1]).toBe(before.apis[0]); // untouched api keeps its identity
+  });
+
+  it('merges signals by name; null removes one', () => {
+    const r = applyApiPatch(before.apis[0], { api_id: 0x60, signals: { faults: null, applied_output: 1 } });
+    expect(r.value.signals).toEqual({ applied_output: 1 });
+    expect(r.value.units).toEqual({ applied_output: '%' });
+  });
+
+  it('applies patches in a delta, leaving the input state alone', () => {
+    const s1 = applySnapshot(emptyTelemetry(), snapshot({ devices: [before, device({ device_number: 3 })] }));
+    const s2 = applyDelta(s1, delta(2, { device_patches: [diffDevice(before, after)] }));
+    expect(s2.devices.get(before.key)).toEqual(after);
+    expect(s1.devices.get(before.key)).toBe(before);
+    expect(s2.devices.get('can_s0/2/5/3')).toBe(s1.devices.get('can_s0/2/5/3'));
+    expect(s2.needsResync).toBe(false);
+  });
+
+  it('ignores and counts fields it does not know (a newer server)', () => {
+    const s1 = applySnapshot(emptyTelemetry(), snapshot({ devices: [before] }));
+    const patch = { key: before.key, frames: 5, brownout: true, apis: [{ api_id: 0x60, crc: 1 }] } as unknown as DevicePatch;
+    const s2 = applyDelta(s1, delta(2, { device_patches: [patch] }));
+    expect(s2.devices.get(before.key)).toEqual({ ...before, frames: 5 });
+    expect(s2.unknownPatchFields).toBe(2);
+    expect(s2.needsResync).toBe(false);
+  });
+
+  it('asks for a resync when a patch has no base: an unknown device or a partial new api', () => {
+    const s1 = applySnapshot(emptyTelemetry(), snapshot({ devices: [before] }));
+    const lost = applyDelta(s1, delta(2, { device_patches: [{ key: 'can_s0/2/5/40', frames: 1 }] }));
+    expect(lost.needsResync).toBe(true);
+    expect(lost.devices.has('can_s0/2/5/40')).toBe(false);
+    const partial = applyDelta(s1, delta(2, { device_patches: [{ key: before.key, apis: [{ api_id: 0x70, frames: 1 }] }] }));
+    expect(partial.needsResync).toBe(true);
+    // the snapshot that answers clears it
+    expect(applySnapshot(lost, snapshot({ devices: [before] })).needsResync).toBe(false);
+  });
+});
+
+describe('frame row patches', () => {
+  it('merges a patch row over the held row; a new row must come whole', () => {
+    let s = applyFrames(emptyFrames(), framesMsg([frameRow({ id: 1 })]));
+    s = applyFrames(s, framesMsg([{ bus: 'can_s0', id: 1, extended: true, count: 7, data: 'ff' }]));
+    expect(s.rows.get(frameKey(frameRow({ id: 1 })))).toEqual(frameRow({ id: 1, count: 7, data: 'ff' }));
+    const lost = applyFrames(s, framesMsg([{ bus: 'can_s0', id: 2, extended: true, count: 1 }]));
+    expect(lost.rows.size).toBe(1);
+    expect(lost.missingRows).toBe(1);
+  });
+
+  it('a pruned row stays the base of the next patch and comes back', () => {
+    let s = applyFrames(emptyFrames(), framesMsg([frameRow({ id: 1, last_t: T0 })]));
+    s = pruneFrames(s, T0 + 12, () => 10);
+    expect(s.rows.size).toBe(0);
+    s = applyFrames(s, framesMsg([{ bus: 'can_s0', id: 1, extended: true, last_t: T0 + 20, count: 2 }]));
+    expect(s.rows.get(frameKey(frameRow({ id: 1 })))).toEqual(frameRow({ id: 1, last_t: T0 + 20, count: 2 }));
+    expect(s.gone.size).toBe(0);
+    expect(s.missingRows).toBe(0);
   });
 });

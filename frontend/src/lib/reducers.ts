@@ -9,8 +9,12 @@ import type {
   Bus,
   DeltaMsg,
   Device,
+  DeviceApi,
+  DeviceApiPatch,
+  DevicePatch,
   Event,
   FrameRow,
+  FrameRowPatch,
   FramesMsg,
   HelloMsg,
   Match,
@@ -35,6 +39,13 @@ export interface TelemetryState {
   alarms: readonly Alarm[];
   /** Oldest first, at most MAX_EVENTS. */
   events: readonly Event[];
+  /** Patch fields this dashboard does not know (a newer server), ignored; counted. */
+  unknownPatchFields: number;
+  /**
+   * A patch had no base here (a device or api we do not hold): the state is wrong
+   * until a snapshot, so the store asks for one. Cleared by the next snapshot.
+   */
+  needsResync: boolean;
 }
 
 export function emptyTelemetry(): TelemetryState {
@@ -48,6 +59,8 @@ export function emptyTelemetry(): TelemetryState {
     match: new Map(),
     alarms: [],
     events: [],
+    unknownPatchFields: 0,
+    needsResync: false,
   };
 }
 
@@ -87,6 +100,8 @@ export function applySnapshot(state: TelemetryState, msg: SnapshotMsg): Telemetr
     match: indexBy(msg.match ?? [], (m) => m.bus),
     alarms: msg.alarms ?? [],
     events,
+    unknownPatchFields: state.unknownPatchFields,
+    needsResync: false,
   };
 }
 
@@ -125,12 +140,118 @@ export function mergeEvents(current: readonly Event[], incoming: readonly Event[
   return merged.length > MAX_EVENTS ? merged.slice(-MAX_EVENTS) : merged;
 }
 
+// ---- device patches ------------------------------------------------------------------
+
+const DEVICE_FIELDS: ReadonlySet<string> = new Set<keyof Device>([
+  'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
+  'device_number', 'name', 'model', 'status', 'frames', 'first_seen', 'last_seen',
+  'frames_per_s', 'outages', 'longest_outage_ms', 'apis', 'load_share',
+]); // prettier-ignore
+const API_FIELDS: readonly (keyof DeviceApi)[] = [
+  'api_id', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data', 'last_t',
+  'arbitration_id', 'signals', 'units', 'expected_period_ms', 'load_share',
+]; // prettier-ignore
+const API_FIELD_SET: ReadonlySet<string> = new Set(API_FIELDS);
+
+/** What merging one patch found besides the new value. */
+export interface PatchResult<T> {
+  value: T;
+  /** Fields this dashboard does not know: ignored (a newer server's additions). */
+  unknown: number;
+  /** The patch needed a base it did not get (an incomplete new api). */
+  missingBase: boolean;
+}
+
+/** Name-by-name merge of `signals`/`units`: a null value removes the name. */
+export function mergeNamed<V>(
+  current: Readonly<Record<string, V>>,
+  patch: Readonly<Record<string, V | null>>,
+): Record<string, V> {
+  const next: Record<string, V> = { ...current };
+  for (const [name, value] of Object.entries(patch)) {
+    if (value === null) delete next[name];
+    else next[name] = value;
+  }
+  return next;
+}
+
+/** One api patch over the api it names (or, for a new api, over nothing). */
+export function applyApiPatch(current: DeviceApi | undefined, patch: DeviceApiPatch): PatchResult<DeviceApi> {
+  let unknown = 0;
+  const next: Record<string, unknown> = current ? { ...current } : {};
+  for (const [field, value] of Object.entries(patch)) {
+    if (!API_FIELD_SET.has(field)) unknown += 1;
+    else if (field === 'signals' || field === 'units') {
+      const held = (current?.[field] ?? {}) as Record<string, unknown>;
+      next[field] = mergeNamed(held, value as Record<string, unknown>);
+    } else next[field] = value;
+  }
+  // a new api comes whole; one missing a field means we lost its first broadcast
+  const missingBase = !current && API_FIELDS.some((f) => !(f in next));
+  return { value: next as unknown as DeviceApi, unknown, missingBase };
+}
+
 /**
- * Merge a delta: devices replaced by `key`, buses by `name`, match by `bus`; sources
- * and alarms wholesale when present; events merged by seq (see mergeEvents).
+ * A device patch over the device as held: changed top-level fields replaced, `apis`
+ * merged by `api_id` (new ones added, kept sorted by api_id like the server's list).
+ */
+export function applyDevicePatch(current: Device, patch: DevicePatch): PatchResult<Device> {
+  let unknown = 0;
+  let missingBase = false;
+  const next: Record<string, unknown> = { ...current };
+  for (const [field, value] of Object.entries(patch)) {
+    if (!DEVICE_FIELDS.has(field)) {
+      unknown += 1;
+      continue;
+    }
+    if (field !== 'apis') {
+      next[field] = value;
+      continue;
+    }
+    const byId = new Map(current.apis.map((a) => [a.api_id, a]));
+    for (const apiPatch of value as DeviceApiPatch[]) {
+      const r = applyApiPatch(byId.get(apiPatch.api_id), apiPatch);
+      unknown += r.unknown;
+      missingBase ||= r.missingBase;
+      byId.set(apiPatch.api_id, r.value);
+    }
+    next.apis = [...byId.values()].sort((a, b) => a.api_id - b.api_id);
+  }
+  return { value: next as unknown as Device, unknown, missingBase };
+}
+
+function patchDevices(
+  state: TelemetryState,
+  full: readonly Device[] | undefined,
+  patches: readonly DevicePatch[] | undefined,
+): { devices: ReadonlyMap<string, Device>; unknown: number; missingBase: boolean } {
+  const replaced = replaceBy(state.devices, full, (d) => d.key);
+  if (!patches || patches.length === 0) return { devices: replaced, unknown: 0, missingBase: false };
+  const next = replaced === state.devices ? new Map(replaced) : (replaced as Map<string, Device>);
+  let unknown = 0;
+  let missingBase = false;
+  for (const patch of patches) {
+    const held = next.get(patch.key);
+    if (!held) {
+      missingBase = true; // every patched device was broadcast before: we lost that
+      continue;
+    }
+    const r = applyDevicePatch(held, patch);
+    next.set(patch.key, r.value);
+    unknown += r.unknown;
+    missingBase ||= r.missingBase;
+  }
+  return { devices: next, unknown, missingBase };
+}
+
+/**
+ * Merge a delta: devices replaced by `key` (full entries) or patched (device_patches),
+ * buses by `name`, match by `bus`; sources and alarms wholesale when present; events
+ * merged by seq (see mergeEvents).
  */
 export function applyDelta(state: TelemetryState, msg: DeltaMsg): TelemetryState {
   const events = mergeEvents(state.events, msg.events ?? []);
+  const patched = patchDevices(state, msg.devices, msg.device_patches);
   return {
     hello: state.hello,
     seq: msg.seq,
@@ -138,10 +259,12 @@ export function applyDelta(state: TelemetryState, msg: DeltaMsg): TelemetryState
     // Complete when present (a removed source must go), absent when unchanged.
     sources: msg.sources ?? state.sources,
     buses: replaceBy(state.buses, msg.buses, (b) => b.name),
-    devices: replaceBy(state.devices, msg.devices, (d) => d.key),
+    devices: patched.devices,
     match: replaceBy(state.match, msg.match, (m) => m.bus),
     alarms: msg.alarms ?? state.alarms,
     events,
+    unknownPatchFields: state.unknownPatchFields + patched.unknown,
+    needsResync: state.needsResync || patched.missingBase,
   };
 }
 
@@ -161,34 +284,67 @@ export function isSeqGap(lastSeq: number | null, msg: { type: string; seq: numbe
 
 export interface FramesState {
   t: number | null;
-  /** By frameKey(); the message carries only changed rows. */
+  /** By frameKey(); the message carries only changed rows, held ones as patches. */
   rows: ReadonlyMap<string, FrameRow>;
+  /**
+   * Rows pruned from view (silent ids) kept as the base of the server's next patch:
+   * the server does not know we hid them. A patch revives the row.
+   */
+  gone: ReadonlyMap<string, FrameRow>;
+  /** Patch rows that had no base here (should not happen): the store resubscribes. */
+  missingRows: number;
 }
 
 export function emptyFrames(): FramesState {
-  return { t: null, rows: new Map() };
+  return { t: null, rows: new Map(), gone: new Map(), missingRows: 0 };
 }
 
 export function frameKey(row: Pick<FrameRow, 'bus' | 'id' | 'extended'>): string {
   return `${row.bus}|${row.extended ? 'x' : 's'}${row.id}`;
 }
 
+const FRAME_ROW_FIELDS: readonly (keyof FrameRow)[] = [
+  'bus', 'id', 'extended', 'dlc', 'data', 'changed', 'period_ms', 'count', 'last_t', 'error', 'fd',
+]; // prettier-ignore
+
+/** Rows merged by frameKey: a held (or hidden) row takes the patch's fields; a new row
+ * must come whole, else it is dropped and counted in `missingRows`. */
 export function applyFrames(state: FramesState, msg: FramesMsg): FramesState {
-  return { t: msg.t ?? state.t, rows: replaceBy(state.rows, msg.rows, frameKey) };
+  const t = msg.t ?? state.t;
+  if (!msg.rows || msg.rows.length === 0) return { ...state, t };
+  const rows = new Map(state.rows);
+  let gone: Map<string, FrameRow> | null = null;
+  let missingRows = state.missingRows;
+  for (const row of msg.rows as readonly FrameRowPatch[]) {
+    const k = frameKey(row);
+    const held = rows.get(k) ?? state.gone.get(k);
+    if (held) {
+      rows.set(k, { ...held, ...row });
+      if (state.gone.has(k)) (gone ??= new Map(state.gone)).delete(k);
+    } else if (FRAME_ROW_FIELDS.every((f) => f in row)) {
+      rows.set(k, row as FrameRow);
+    } else {
+      missingRows += 1;
+    }
+  }
+  return { t, rows, gone: gone ?? state.gone, missingRows };
 }
 
-/** Drop rows silent for longer than `goneAfterS(row)` of log time (ids that went away). */
+/** Hide rows silent for longer than `goneAfterS(row)` of log time (ids that went away);
+ * they stay in `gone` as the base of a later patch. */
 export function pruneFrames(
   state: FramesState,
   logNow: number,
   goneAfterS: (row: FrameRow) => number,
 ): FramesState {
   let next: Map<string, FrameRow> | null = null;
+  let gone: Map<string, FrameRow> | null = null;
   for (const [k, row] of state.rows) {
     if (logNow - row.last_t > goneAfterS(row)) {
       next ??= new Map(state.rows);
       next.delete(k);
+      (gone ??= new Map(state.gone)).set(k, row);
     }
   }
-  return next ? { ...state, rows: next } : state;
+  return next ? { ...state, rows: next, gone: gone ?? state.gone } : state;
 }

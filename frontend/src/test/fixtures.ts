@@ -2,6 +2,7 @@
 import type {
   Alarm,
   Bus,
+  BusHealth,
   DeltaMsg,
   Device,
   DeviceApi,
@@ -10,6 +11,7 @@ import type {
   FramesMsg,
   Match,
   SnapshotMsg,
+  Subscription,
 } from '../lib/protocol';
 
 export const T0 = 1_739_380_000; // log time, epoch seconds (as candump logs carry)
@@ -72,6 +74,31 @@ export function bus(over: Partial<Bus> = {}): Bus {
     bitrate: 1_000_000,
     errors: { bus_error: 0, bus_off: 0, controller: 0, other: 0 },
     state: 'ok',
+    health: null,
+    ...over,
+  };
+}
+
+/** A healthy SocketCAN reading (error-active, no errors); override what matters. */
+export function busHealth(over: Partial<BusHealth> = {}): BusHealth {
+  return {
+    interface: 'can_s0',
+    status: 'ok',
+    error: null,
+    polled_at: T0,
+    state: 'error-active',
+    driver_station: { bus_off: 0, tx_full: 0, receive: 0, transmit: 0 },
+    tec: 0,
+    rec: 0,
+    restarts: 0,
+    rx_dropped: 0,
+    rx_overruns: 0,
+    bus_errors: 0,
+    error_warning: 0,
+    error_passive: 0,
+    up: true,
+    bitrate: 1_000_000,
+    restart_ms: 100,
     ...over,
   };
 }
@@ -154,6 +181,7 @@ export function delta(seq: number, over: Partial<DeltaMsg> = {}): DeltaMsg {
     t: T0 + (seq - 1) * 0.1,
     buses: [],
     devices: [],
+    device_patches: [],
     match: [],
     alarms: null,
     events: [],
@@ -178,6 +206,12 @@ export function frameRow(over: Partial<FrameRow> = {}): FrameRow {
   };
 }
 
-export function framesMsg(rows: FrameRow[], t = T0, seq = 1): FramesMsg {
-  return { type: 'frames', seq, t, subscription: {}, rows };
+/** A frames message; the server echoes the subscription it answers (bus can_s0 here). */
+export function framesMsg(
+  rows: FramesMsg['rows'],
+  t = T0,
+  seq = 1,
+  subscription: Subscription = { bus: 'can_s0' },
+): FramesMsg {
+  return { type: 'frames', seq, t, subscription, rows };
 }

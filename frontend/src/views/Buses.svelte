@@ -1,6 +1,7 @@
-<!-- Per-bus load and errors, plus the frame sources feeding the server. -->
+<!-- Per-bus state, OS bus health, load and errors, plus the frame sources feeding the server. -->
 <script lang="ts">
   import BusCard from '../components/BusCard.svelte';
+  import { busHeadline } from '../lib/bus-health';
   import { formatCount } from '../lib/format';
   import { useApp } from '../lib/stores/app.svelte';
 
@@ -22,6 +23,23 @@
   {:else if buses.length === 0}
     <p class="empty">No bus seen yet</p>
   {:else}
+    {#if buses.length > 1}
+      <!-- every bus's headline in one line: a bus-off bus is seen without scrolling -->
+      <ul class="summary" aria-label="Bus states" data-testid="bus-summary">
+        {#each buses as bus (bus.name)}
+          {@const head = busHeadline(bus)}
+          <li>
+            <button
+              type="button"
+              class="chip {head.tone}"
+              onclick={() => document.getElementById(`bus-${bus.name}`)?.scrollIntoView({ block: 'start' })}
+            >
+              <span class="mono">{bus.name}</span> {head.label}
+            </button>
+          </li>
+        {/each}
+      </ul>
+    {/if}
     <div class="grid">
       {#each buses as bus (bus.name)}
         <BusCard {bus} series={history.history.get(bus.name)} theme={ui.theme} />
@@ -51,6 +69,8 @@
 
 <style>
   .buses-view { display: grid; gap: 14px; }
+  .summary { list-style: none; margin: 0; padding: 0; display: flex; flex-wrap: wrap; gap: 6px; }
+  .summary button { cursor: pointer; font-size: 0.9rem; padding: 4px 10px; }
   .grid { display: grid; gap: 14px; grid-template-columns: repeat(auto-fit, minmax(min(100%, 520px), 1fr)); }
   .sources { padding: 12px; display: grid; gap: 8px; }
   ul { list-style: none; margin: 0; padding: 0; display: grid; gap: 6px; }

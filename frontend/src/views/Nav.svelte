@@ -51,6 +51,7 @@
       testid="theme-toggle"
       onclick={() => ui.toggleTheme()}
     />
+    <SettingsMenu />
     {/if}
   {/snippet}
 </Tabs>

@@ -1,4 +1,9 @@
-"""``GET /api/buses``: per bus frames/s, utilization (now and peak), errors and state."""
+"""``GET /api/buses``: per bus frames/s, utilization (now and peak), errors and state.
+
+Each bus also carries ``health``: the OS's CAN controller state and the Driver
+Station's four counters for a SocketCAN bus (null elsewhere); see docs/protocol.md.
+Polled buses that have sent no frame yet are listed too, so a bus-off bus is seen.
+"""
 
 from __future__ import annotations
 

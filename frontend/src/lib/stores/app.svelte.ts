@@ -48,7 +48,7 @@ export class App {
       onMessage: (msg) => this.handleMessage(msg),
       onState: (info) => (this.connection.info = info),
     });
-    this.telemetry = new TelemetryStore(schedule, clientNow);
+    this.telemetry = new TelemetryStore(schedule, clientNow, () => this.client.resync());
     this.frames = new FramesStore(
       schedule,
       { subscribe: (s) => this.client.subscribe(s), unsubscribe: () => this.client.unsubscribe() },

@@ -52,10 +52,24 @@ export class FramesStore {
   }
 
   ingest(msg: FramesMsg): void {
-    if (!this.subscribed) return;
+    if (!this.subscribed || !this.current(msg)) return;
+    const missing = this.working.missingRows;
     this.working = applyFrames(this.working, msg);
+    if (this.working.missingRows > missing && this.subscription) {
+      // a patch without its row: ask for the whole view again (a fresh subscribe)
+      this.server.subscribe(this.subscription);
+    }
     this.workingReceivedAt = this.clientNow();
     this.schedule();
+  }
+
+  /** A message of this subscription, not one still in flight for the previous view. */
+  private current(msg: FramesMsg): boolean {
+    const sub = this.subscription;
+    return (
+      (msg.subscription?.bus ?? null) === (sub?.bus ?? null) &&
+      (msg.subscription?.device_key ?? null) === (sub?.device_key ?? null)
+    );
   }
 
   setPaused(paused: boolean): void {

@@ -69,6 +69,23 @@ describe('FramesStore', () => {
     expect(sub).toHaveBeenLastCalledWith({ bus: 'can_s1' });
   });
 
+  it('ignores frames still in flight for the previous subscription', () => {
+    const { app, feed } = testApp();
+    app.frames.subscribe({ bus: 'can_s1' });
+    feed(framesMsg([frameRow({ id: 1 })])); // answers { bus: 'can_s0' }
+    app.flushNow();
+    expect(app.frames.rows.size).toBe(0);
+  });
+
+  it('resubscribes when a patch row has no base (the whole view comes again)', () => {
+    const { app, feed } = testApp();
+    const sub = vi.spyOn(app.client, 'subscribe');
+    app.frames.subscribe({ bus: 'can_s0' });
+    feed(framesMsg([{ bus: 'can_s0', id: 9, extended: true, count: 3 }]));
+    expect(sub).toHaveBeenCalledTimes(2);
+    expect(sub).toHaveBeenLastCalledWith({ bus: 'can_s0' });
+  });
+
   it('ignores frames when not subscribed', () => {
     const { app, feed } = testApp();
     feed(framesMsg([frameRow()]));

@@ -30,7 +30,14 @@ export class TelemetryStore {
   constructor(
     private readonly schedule: () => void,
     private readonly clientNow: () => number = () => performance.now(),
+    /** Asks the server for a snapshot (a device patch had no base here). */
+    private readonly resync: () => void = () => {},
   ) {}
+
+  /** Patch fields ignored because this dashboard does not know them (a newer server). */
+  get unknownPatchFields(): number {
+    return this.working.unknownPatchFields;
+  }
 
   ingest(msg: HelloMsg | SnapshotMsg | DeltaMsg): void {
     switch (msg.type) {
@@ -41,10 +48,17 @@ export class TelemetryStore {
         this.working = applySnapshot(this.working, msg);
         this.workingReceivedAt = this.clientNow();
         break;
-      case 'delta':
-        this.working = applyDelta(this.working, msg);
+      case 'delta': {
+        const before = this.working;
+        this.working = applyDelta(before, msg);
         this.workingReceivedAt = this.clientNow();
+        if (this.working.unknownPatchFields > before.unknownPatchFields && before.unknownPatchFields === 0) {
+          console.warn('canwatch: ignoring device patch fields this dashboard does not know (newer server?)');
+        }
+        // once per loss: the snapshot that answers clears the flag
+        if (this.working.needsResync && !before.needsResync) this.resync();
         break;
+      }
     }
     this.schedule();
   }

@@ -1,0 +1,209 @@
+"""Device patches in deltas, tick by tick without a server (a fake monotonic clock).
+
+The demo robot's frames go through a LiveRuntime; every delta is validated by the
+protocol models, then merged by a tiny reference reducer (``merge_device``, what the
+dashboard's reducers.ts does). Invariant: after each delta, a client holds exactly
+the devices as last broadcast, whenever it took its snapshot; at the end (a few quiet
+seconds) that is the REST state.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import zlib
+from pathlib import Path
+from typing import Any
+
+from pydantic import TypeAdapter
+
+from canwatch.api.schemas import ServerMessage
+from canwatch.config import Settings
+from canwatch.frame import Frame
+from canwatch.live import COUNTER_INTERVAL, LiveRuntime, device_patch
+from canwatch.sources.demo import DemoRobot
+from tests.test_api import SPARK12_STATUS1
+
+SERVER_MESSAGE: TypeAdapter[Any] = TypeAdapter(ServerMessage)
+_NAMED = ("signals", "units")
+
+
+# ---------------------------------------------------------------- reference merge
+def merge_api(held: dict[str, Any] | None, patch: dict[str, Any]) -> dict[str, Any]:
+    if held is None:
+        return dict(patch)  # a new api comes whole
+    out = dict(held)
+    for field, value in patch.items():
+        if field in _NAMED:
+            named = dict(held[field])
+            for name, v in value.items():
+                if v is None:
+                    named.pop(name, None)
+                else:
+                    named[name] = v
+            out[field] = named
+        else:
+            out[field] = value
+    return out
+
+
+def merge_device(held: dict[str, Any], patch: dict[str, Any]) -> dict[str, Any]:
+    """A DevicePatch over the device as held (docs/protocol.md, "Device patches")."""
+    out = dict(held)
+    for field, value in patch.items():
+        if field != "apis":
+            out[field] = value
+            continue
+        apis = {a["api_id"]: a for a in held["apis"]}
+        for api in value:
+            apis[api["api_id"]] = merge_api(apis.get(api["api_id"]), api)
+        out["apis"] = [apis[i] for i in sorted(apis)]
+    return out
+
+
+def apply_devices(devices: dict[str, dict[str, Any]], delta: dict[str, Any]) -> None:
+    devices.update({d["key"]: d for d in delta["devices"]})
+    for patch in delta["device_patches"]:
+        assert patch["key"] in devices, f"patch without a base: {patch['key']}"
+        devices[patch["key"]] = merge_device(devices[patch["key"]], patch)
+
+
+# ---------------------------------------------------------------- driving a runtime
+class Driver:
+    """Feeds frames and ticks a runtime on a fake clock (10 Hz, log time = fake time)."""
+
+    def __init__(self, tmp_path: Path, frames: list[Frame]) -> None:
+        settings = Settings(record_dir=tmp_path / "rec", frontend_dist=tmp_path / "none")
+        self.runtime = LiveRuntime(settings, [])
+        self.interval = 1.0 / settings.delta_hz
+        self.frames = sorted(frames, key=lambda f: f.timestamp)
+        self.t0 = self.frames[0].timestamp
+        self.i = 0
+        self.now = 0.0
+        self.sizes: list[int] = []
+
+    def tick(self) -> dict[str, Any]:
+        rt = self.runtime
+        until = self.t0 + self.now + self.interval
+        batch = []
+        while self.i < len(self.frames) and self.frames[self.i].timestamp < until:
+            batch.append(self.frames[self.i])
+            self.i += 1
+        if batch:
+            rt.pipeline.feed(batch)
+        self.now += self.interval
+        rt.tick_count += 1
+        rt._advance_clocks()
+        text = rt.build_delta(self.now).text(rt.tick_count)
+        self.sizes.append(len(text))
+        SERVER_MESSAGE.validate_json(text)
+        delta: dict[str, Any] = json.loads(text)
+        return delta
+
+    def snapshot(self) -> dict[str, dict[str, Any]]:
+        text = self.runtime.snapshot(1).model_dump_json()
+        SERVER_MESSAGE.validate_json(text)
+        return {d["key"]: d for d in json.loads(text)["devices"]}
+
+
+def test_patches_over_any_snapshot_rebuild_the_broadcast_and_then_the_rest_state(
+    tmp_path: Path,
+) -> None:
+    driver = Driver(tmp_path, list(DemoRobot(seed=3).frames(8.0)))
+    rt = driver.runtime
+    clients: list[dict[str, dict[str, Any]]] = []
+    patches = fields_patched = 0
+    for n in range(110):  # 8 s of robot, then 3 s without frames (the last sends go out)
+        delta = driver.tick()
+        for client in clients:
+            apply_devices(client, delta)
+        patches += len(delta["device_patches"])
+        fields_patched += sum(len(p) for p in delta["device_patches"])
+        broadcast = {d["key"]: d for d in rt.broadcast_device_dicts()}
+        for client in clients:
+            assert client == broadcast
+        if n % 7 == 3:
+            # a new client mid-stream (mid-second, between counters-only sends)
+            clients.append(driver.snapshot())
+    assert len(clients) > 10 and patches > 100
+    devices = len(rt.monitor.devices)
+    assert devices >= 20
+    # patches are small: on average a handful of fields, not the whole device
+    assert fields_patched / patches < 8, fields_patched / patches
+    rest = {d["key"]: d for d in rt.device_dicts()}
+    for client in clients:
+        assert client == rest
+
+
+def test_a_value_that_flips_back_between_broadcasts_is_not_lost(tmp_path: Path) -> None:
+    """ABA: payload A at a broadcast, B when a client takes its snapshot, A again at the
+    next broadcast. That patch has no last_data (A == A), so a snapshot of the live
+    state would leave the client on B for good; the broadcast state is right."""
+    a, b = bytes(8), bytes([0xFF] * 8)
+    t0 = 1000.0
+    frames = [Frame(round(t0 + n * 0.02, 6), "can_s0", SPARK12_STATUS1, a) for n in range(50)]
+    driver = Driver(tmp_path, frames)
+    rt = driver.runtime
+    key = "can_s0/2/5/12"
+    for _ in range(10):
+        driver.tick()
+    sent = rt._sent_devices[key]
+    while rt.tick_count % rt._counter_slots != sent.slot:  # up to its counters-only send
+        driver.tick()
+    rt.pipeline.feed([Frame(t0 + 1.01, "can_s0", SPARK12_STATUS1, b)])
+    client = driver.snapshot()  # live state: B; broadcast state: A
+    rt.pipeline.feed([Frame(t0 + 1.02, "can_s0", SPARK12_STATUS1, a)])
+    for _ in range(30):
+        apply_devices(client, driver.tick())
+    rest = {d["key"]: d for d in rt.device_dicts()}
+    assert rest[key]["apis"][0]["last_data"] == a.hex()
+    assert client == rest
+
+
+def test_counters_only_sends_are_spread_over_the_second(tmp_path: Path) -> None:
+    driver = Driver(tmp_path, list(DemoRobot(seed=3).frames(6.0)))
+    rt = driver.runtime
+    sends: dict[str, list[float]] = {}
+    per_tick: list[int] = []
+    for _ in range(60):
+        delta = driver.tick()
+        per_tick.append(len(delta["device_patches"]))
+        for p in delta["device_patches"]:
+            if "status" not in p:  # counters-only: the rate limit applies
+                sends.setdefault(p["key"], []).append(driver.now)
+    devices = len(rt.monitor.devices)
+    steady = per_tick[20:]
+    # no tick carries (nearly) every device; most ticks carry some
+    assert max(steady) < devices * 0.5, (max(steady), devices)
+    assert sum(n > 0 for n in steady) > len(steady) / 2, steady
+    slots = rt._counter_slots
+    for key, times in sends.items():
+        gaps = [b - a for a, b in itertools.pairwise(times)]
+        assert all(g >= COUNTER_INTERVAL - 0.06 for g in gaps), (key, gaps)
+        slot = zlib.crc32(key.encode()) % slots
+        assert all(round(t / driver.interval) % slots == slot for t in times), key
+
+
+def test_device_patch_shapes() -> None:
+    api = {"api_id": 97, "frames": 1, "signals": {"a": 1.0, "b": True}, "units": {"a": "V"}}
+    before = {"key": "k", "name": None, "frames": 1, "apis": [api]}
+    assert device_patch(before, before) is None
+    after = {
+        "key": "k",
+        "name": "intake",
+        "frames": 1,
+        "apis": [
+            {**api, "signals": {"a": 1, "c": 2.0}},  # 1.0 -> 1 is a change on the wire
+            {"api_id": 98, "frames": 1, "signals": {}, "units": {}},
+        ],
+    }
+    patch = device_patch(before, after)
+    assert patch == {
+        "key": "k",
+        "name": "intake",
+        "apis": [
+            {"api_id": 97, "signals": {"a": 1, "b": None, "c": 2.0}},
+            {"api_id": 98, "frames": 1, "signals": {}, "units": {}},
+        ],
+    }
+    assert merge_device(before, patch) == after
