@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import io
 import json
 import multiprocessing
 import sys
@@ -41,11 +40,15 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from canwatch.api.app import create_app
-from canwatch.api.server import make_server
 from canwatch.config import Settings
-from canwatch.live import LiveRuntime
-from live_common import HEAD, InjectingSource, rss_mb, slope_per_minute, stalled_client
+from live_common import (
+    HEAD,
+    InjectingSource,
+    rss_mb,
+    slope_per_minute,
+    stalled_client,
+    start_server,
+)
 
 # the pieces live_bench.py shares moved to live_common; these names stay importable
 __all__ = ["HEAD", "InjectingSource", "main", "rss_mb", "slope_per_minute", "soak"]
@@ -177,15 +180,8 @@ async def soak(opts: Options, workdir: Path) -> dict[str, Any]:
         InjectingSource(f"can_s{i}", opts.rate, opts.duration, opts.speed, heartbeat=i == 0)
         for i in range(opts.buses)
     ]
-    app = create_app(settings, sources=sources)
-    runtime: LiveRuntime = app.state.runtime
-    server = make_server(app, settings, out=io.StringIO())
-    serving = asyncio.create_task(server.serve())
-    while not server.started:
-        if serving.done():
-            raise RuntimeError("the server did not start")
-        await asyncio.sleep(0.02)
-    port = server.bound[0][1]
+    running = await start_server(settings, sources)
+    runtime, port = running.runtime, running.port
 
     # the clients connect first and watch the whole run, plus a second after it
     ctx = multiprocessing.get_context("spawn")
@@ -233,8 +229,7 @@ async def soak(opts: Options, workdir: Path) -> dict[str, Any]:
     processed = runtime.monitor.frames
     recorded = None
     recorder = runtime.recordings.active
-    server.should_exit = True
-    await asyncio.wait_for(serving, 30.0)  # lifespan: sources closed, recording flushed
+    await running.stop()  # lifespan: sources closed, recording flushed
     if opts.record and recorder is not None:
         with recorder.path.open("rb") as f:
             recorded = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))

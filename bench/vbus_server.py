@@ -70,6 +70,8 @@ def frc_ids(numbers: int) -> list[int]:
     ]
 
 
+# rss_mb / cpu_s repeat live_common's on purpose: this file also runs in CANviz's own
+# venv, where canwatch (and so live_common, which imports it) is not installed.
 def rss_mb() -> float:
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
