@@ -453,14 +453,72 @@ CASES += [
     Case(7, 14, "Canandmag", 0x01F, "absolute_position", pos, absolute * ROT),
 ]
 CASES += le_cases(7, 14, "Canandmag", 0x01E, [("velocity", 0, 22, "int", 1 / 1024, 0)])
+# Redux's canandmag.dbc status: faults byte 0, sticky faults byte 1 (bit 0 first, bit 7
+# reserved), temperature int8 byte 2
+MAG_FAULTS = [
+    "power_cycle",
+    "can_id_conflict",
+    "can_general_error",
+    "out_of_temperature_range",
+    "hardware_fault",
+    "magnet_out_of_range",
+    "under_volt",
+]
+CASES += le_cases(
+    7,
+    14,
+    "Canandmag",
+    0x006,
+    [
+        *flags([f"faults_{n}" for n in MAG_FAULTS], 0),
+        *flags([f"sticky_faults_{n}" for n in MAG_FAULTS], 8),
+    ],
+)
 CASES += [
-    Case(7, 14, "Canandmag", 0x006, "faults", bytes([0x81, 0x42, 0xF6]), 0x81),
-    Case(7, 14, "Canandmag", 0x006, "sticky_faults", bytes([0x81, 0x42, 0xF6]), 0x42),
     Case(7, 14, "Canandmag", 0x006, "temperature", bytes([0x81, 0x42, 0xF6]), -10),
     Case(7, 14, "Canandmag", 0x006, "temperature", bytes([0x81, 0x42, 0x23]), 35),
 ]
+# Redux's cananddevice.toml CAN_ID_ERROR (api 0x001): one 64-bit device-unique value
+for model, dt in (("Canandmag", 7), ("Canandgyro", 4)):
+    CASES.append(
+        Case(
+            dt,
+            14,
+            model,
+            0x001,
+            "addr_value",
+            (0x0123456789ABCDEF).to_bytes(8, "little"),
+            0x0123456789ABCDEF,
+        )
+    )
 
 # Redux Canandgyro (type 4, mfr 14), LE
+# canandgyro.toml STATUS (api 0x006): faults byte 0, sticky faults byte 1 (types.faults,
+# bit 0 first), temperature int16 in 1/256 C at byte 2
+GYRO_FAULTS = [
+    "power_cycle",
+    "can_id_conflict",
+    "can_general_error",
+    "out_of_temperature_range",
+    "hardware_fault",
+    "calibrating",
+    "angular_velocity_saturation",
+    "acceleration_saturation",
+]
+CASES += le_cases(
+    4,
+    14,
+    "Canandgyro",
+    0x006,
+    [
+        *flags([f"faults_{n}" for n in GYRO_FAULTS], 0),
+        *flags([f"sticky_faults_{n}" for n in GYRO_FAULTS], 8),
+    ],
+)
+CASES += [
+    Case(4, 14, "Canandgyro", 0x006, "temperature", bytes([0, 0, 0x80, 0x19]), 25.5),
+    Case(4, 14, "Canandgyro", 0x006, "temperature", bytes([0, 0, 0x00, 0xFB]), -5.0),
+]
 CASES += [
     Case(4, 14, "Canandgyro", 0x01F, "yaw", struct.pack("<fh", 1.5, 0), 1.5),
     Case(4, 14, "Canandgyro", 0x01F, "wraps", struct.pack("<fh", 1.5, -3), -3),
