@@ -264,12 +264,32 @@ def ctre_broadcasts(start: float, stop: float, bus: str = "can0") -> list[Frame]
     return periodic(CTRE_BROADCAST, start + 0.11, stop, 1.0, bytes(8), bus)
 
 
+def battery_volts(t: float, seed: int = 0) -> float:
+    """A healthy battery under a driven robot: 12.6 V resting, sagging to about 9.5 V
+    on hard accelerations (a few seconds apart), never near a brownout."""
+    rng = random.Random(int(t * 50) * 7919 + seed)
+    phase = (t % 7.0) / 7.0
+    sag = 3.0 * max(0.0, 1.0 - abs(phase - 0.5) * 8.0)
+    return round(12.6 - sag - rng.uniform(0.0, 0.15), 3)
+
+
 def pdp(number: int, start: float, stop: float, bus: str = "can0") -> list[Frame]:
-    """CTRE PDP status 1-3 and energy (0x050-0x052, 0x05D), 25 ms."""
+    """CTRE PDP status 1-3 and energy (0x050-0x052, 0x05D), 25 ms; status 3 carries the
+    battery voltage (d6 x 0.05 + 4 V) and 21 C."""
     out: list[Frame] = []
     for k, api in enumerate((0x050, 0x051, 0x052, 0x05D)):
         out += periodic(frc_id(8, 4, api, number), start + 0.002 * k, stop, 0.025, bytes(8), bus)
-    return out
+    return [
+        f
+        if (f.arbitration_id >> 6) & 0x3FF != 0x052
+        else Frame(
+            f.timestamp,
+            f.bus,
+            f.arbitration_id,
+            bytes([0, 0, 0, 0, 0, 0, round((battery_volts(f.timestamp) - 4.0) / 0.05), 86]),
+        )
+        for f in out
+    ]
 
 
 # --------------------------------------------------------------------- REV
@@ -310,11 +330,22 @@ def spark(
 
 
 def pdh(number: int, start: float, stop: float, bus: str = "can0") -> list[Frame]:
-    """REV PDH status 0-4 (0x060-0x064), 20 ms."""
+    """REV PDH status 0-4 (0x060-0x064), 20 ms; status 4 carries the battery voltage
+    (12 bit at 0, x 0.0078125 V) with the system enabled bit (12)."""
     out: list[Frame] = []
     for k, api in enumerate(range(0x060, 0x065)):
         out += periodic(frc_id(8, 5, api, number), start + 0.001 * k, stop, 0.020, bytes(8), bus)
-    return out
+    return [
+        f
+        if (f.arbitration_id >> 6) & 0x3FF != 0x064
+        else Frame(
+            f.timestamp,
+            f.bus,
+            f.arbitration_id,
+            (round(battery_volts(f.timestamp, number) / 0.0078125) | 1 << 12).to_bytes(8, "little"),
+        )
+        for f in out
+    ]
 
 
 # --------------------------------------------------------------------- robots

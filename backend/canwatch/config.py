@@ -52,6 +52,12 @@ class MonitorOptions(BaseModel):
     load_threshold: float = Field(
         default=80.0, gt=0, le=100, allow_inf_nan=False, description="percent"
     )
+    brownout_warning: float = Field(
+        default=7.0, gt=0, le=30, allow_inf_nan=False, description="battery volts: brownout warning"
+    )
+    brownout_critical: float = Field(
+        default=6.3, gt=0, le=30, allow_inf_nan=False, description="battery volts: critical"
+    )
     spec_dirs: list[Path] = Field(default_factory=list, description="more frame-spec folders")
     dbc: Annotated[list[Path], NoDecode] = Field(
         default_factory=list,

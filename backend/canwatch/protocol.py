@@ -86,6 +86,14 @@ EventKind = Literal[
     "bus_health_rx_dropped",
     "bus_health_unavailable",
     "bus_health_available",
+    # device health from payloads (monitor/health.py, shared/frc/health.json)
+    "brownout",
+    "device_reset",
+    "device_fault",
+    "sticky_fault",
+    "breaker_fault",
+    "firmware_mismatch",
+    "duplicate_device",
 ]
 #: Every event kind the server emits (the monitor's, plus the server's own);
 #: ``GET /api/events?kind=`` accepts exactly these.
@@ -342,6 +350,62 @@ class Event(BaseModel):
     message: str
     device: DeviceRef | None
     match: MatchContext | None
+
+
+class MatchMode(_Model):
+    t: float
+    mode: Mode
+
+
+class MatchProblem(_Model):
+    kinds: list[str] = Field(description="the event kinds it sums up")
+    text: str = Field(description="one line: 'FR drive lost CAN for 1.5 s at T-89 s teleop'")
+    t: float
+    severity: Severity
+    device: DeviceRef | None
+    events: list[int] = Field(description="seq of the events it sums up")
+    cause: str | None = Field(
+        default=None, description="a dropout's cause: lost_power, lost_can, brownout, unknown"
+    )
+    hint: str | None = None
+
+
+class MatchDevice(_Model):
+    device: DeviceRef
+    outages: int
+    longest_outage_ms: float
+    resets: int
+    faults: list[str]
+    sticky_faults: list[str]
+    brownouts: int
+    breaker_faults: int
+    causes: list[str]
+
+
+class MatchReport(_Model):
+    """One match the heartbeat cut (an FMS match, or a practice run), as a story."""
+
+    id: int = Field(description="1, 2, ... since start-up (or the log's start)")
+    name: str = Field(description="'Q42', 'E3 replay 1', 'Practice 2'")
+    match_number: int
+    match_type: int = Field(description="the heartbeat's tournament type, raw")
+    match_type_name: str
+    replay_number: int
+    practice: bool = Field(description="no FMS match number: a run from enable to disable")
+    live: bool = Field(description="still going on")
+    bus: str = Field(description="the bus whose heartbeat cut it")
+    start: float
+    end: float
+    duration_s: float
+    verdict: str = Field(description="one line: 'Q42: 1 problem: FR drive lost CAN ...'")
+    problems: list[MatchProblem]
+    modes: list[MatchMode] = Field(description="the mode timeline")
+    devices: list[MatchDevice]
+    min_voltage: float | None = Field(description="lowest battery voltage (PDH/PDP), V")
+    peak_bus_load: float = Field(description="0..1, the highest 1 s window")
+    error_frames: int
+    hints: list[str] = Field(description="root-cause hints of its dropouts")
+    events: int = Field(description="events inside it")
 
 
 class Alarm(_Model):
@@ -668,6 +732,7 @@ def protocol_json_schema() -> dict[str, Any]:
         Hello, Snapshot, Delta, Frames, Pong, ErrorMessage,
         SubscribeRequest, UnsubscribeRequest, ResyncRequest, PingRequest,
         Recording, HistoryBound, ConnectionCounts, Health, RawFrame, ErrorResponse,
+        MatchMode, MatchProblem, MatchDevice, MatchReport,
     ]  # fmt: skip
     _, top = models_json_schema(
         [(m, "serialization") for m in objects], ref_template="#/$defs/{model}"
@@ -701,6 +766,8 @@ def protocol_json_schema() -> dict[str, Any]:
                 "$ref": ref("Device")
             },
             "/api/match": {"type": "array", "items": {"$ref": ref("Match")}},
+            "/api/matches": {"type": "array", "items": {"$ref": ref("MatchReport")}},
+            "/api/matches/{id}": {"$ref": ref("MatchReport")},
             "/api/alarms": {"type": "array", "items": {"$ref": ref("Alarm")}},
             "/api/events": {"type": "array", "items": {"$ref": ref("Event")}},
             "/api/buses": {"type": "array", "items": {"$ref": ref("Bus")}},

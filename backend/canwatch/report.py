@@ -16,6 +16,7 @@ from typing import Any, Final, TextIO, overload
 from canwatch.decode.can_id import id_kind
 from canwatch.decode.traffic import HOST
 from canwatch.frame import Frame
+from canwatch.match_report import match_reports
 from canwatch.monitor.events import Event
 from canwatch.monitor.identity import label, what
 from canwatch.monitor.match import BusMatch, is_state_change
@@ -334,6 +335,26 @@ def write_report_json(report: dict[str, Any], out: TextIO) -> None:
     out.write("\n")
 
 
+def device_health(monitor: Monitor) -> list[dict[str, Any]]:
+    """Per device with anything to say: its firmware and its fault chips now (active
+    faults first, then sticky ones since its last power-up), in plain words."""
+    out = []
+    for key, h in sorted(monitor.health.devices.items()):
+        chips = monitor.health.active_faults(key)
+        if not chips and h.firmware is None and not h.resets:
+            continue
+        out.append(
+            {
+                "key": key,
+                "label": monitor.device_label_of(key),
+                "firmware": h.firmware,
+                "resets": h.resets,
+                "faults": chips,
+            }
+        )
+    return out
+
+
 def analyze_report(
     monitor: Monitor, bad_lines: int = 0, full: bool = False, lazy_events: bool = False
 ) -> dict[str, Any]:
@@ -375,6 +396,8 @@ def analyze_report(
             "samples_total": total,
             "samples_omitted": omitted,
         },
+        "matches": match_reports(monitor),
+        "device_health": device_health(monitor),
         "events": (
             EventDicts(monitor.events.sorted_by_time())
             if lazy_events

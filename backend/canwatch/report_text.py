@@ -45,6 +45,30 @@ def _clock(t: float | None) -> str:
     return f"{t:.3f} s"
 
 
+def _matches(matches: list[dict[str, Any]]) -> list[str]:
+    """One block per match: verdict, times, power and bus, problems, hints."""
+    if not matches:
+        return []
+    out = ["", f"Matches ({len(matches)})"]
+    for m in matches:
+        volts = f"{m['min_voltage']:.2f} V" if m.get("min_voltage") is not None else "-"
+        modes = " > ".join(x["mode"] for x in m["modes"])
+        out.append(f"  {m['verdict']}")
+        out.append(
+            f"    {_clock(m['start'])} - {_clock(m['end'])} ({m['duration_s']:.0f} s)  {modes}"
+        )
+        out.append(
+            f"    min battery {volts}  peak bus load {m['peak_bus_load'] * 100:.0f} %  "
+            f"error frames {m['error_frames']}"
+        )
+        if len(m["problems"]) > 3:  # the verdict names the first three
+            for p in m["problems"]:
+                out.append(f"    - {p['text']}")
+        for hint in m["hints"]:
+            out.append(f"    hint: {hint}")
+    return out
+
+
 def render_text(report: dict[str, Any]) -> str:
     out: list[str] = []
     span = (report["end"] - report["start"]) if report["start"] is not None else 0.0
@@ -132,6 +156,19 @@ def render_text(report: dict[str, Any]) -> str:
         out.append(f"  {_clock(t)}  {bus}  {mode}  match {number}  ({date})")
     if len(modes) > MAX_MODE_LINES:
         out.append(f"  ... {len(modes) - MAX_MODE_LINES} more mode changes (use --format json)")
+    out += _matches(report.get("matches", []))
+    health = report.get("device_health", [])
+    if health:
+        out.append("")
+        out.append(f"Device health ({len(health)})")
+        for d in health:
+            chips = ", ".join(
+                c["words"] + (" (since power-up)" if c["state"] == "sticky" else "")
+                for c in d["faults"]
+            )
+            fw = f"  firmware {d['firmware']}" if d.get("firmware") else ""
+            resets = f"  resets {d['resets']}" if d.get("resets") else ""
+            out.append(f"  {d['label']}{fw}{resets}{'  ' + chips if chips else ''}")
     events = report["events"]
     out.append("")
     out.append(f"Events ({len(events)})")

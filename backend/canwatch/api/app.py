@@ -34,6 +34,7 @@ from canwatch.api.routes import (
     frontend,
     health,
     match,
+    matches,
     recordings,
 )
 from canwatch.config import Settings, is_loopback_host
@@ -307,7 +308,9 @@ def create_app(
         app.add_middleware(LoopbackHostMiddleware, extra_hosts=frozenset(extra - {""}))
     app.add_middleware(SecurityHeadersMiddleware)
 
-    for module in (health, devices, match, alarms, events, buses, frames, recordings, docs):
+    for module in (
+        health, devices, match, matches, alarms, events, buses, frames, recordings, docs,
+    ):  # fmt: skip
         app.include_router(module.router)
     app.include_router(ws.router)
     dist = settings.frontend_dist or default_frontend_dist()

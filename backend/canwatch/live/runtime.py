@@ -349,6 +349,12 @@ class LiveRuntime:
                 out.append(live)
         return out
 
+    def match_reports(self) -> list[dict[str, Any]]:
+        """Every match since start-up (the current one live), oldest first."""
+        from canwatch.match_report import match_reports
+
+        return match_reports(self.monitor)
+
     def alarm_dicts(self) -> list[dict[str, Any]]:
         return [a.to_dict() for a in self.monitor.alarms.ordered()]
 

@@ -37,6 +37,8 @@ def build_monitor(options: MonitorOptions, event_history: int | None = None) -> 
         nominal_bitrate=options.bitrate,
         data_bitrate=options.data_bitrate,
         bus_load_threshold=options.load_threshold / 100.0,
+        brownout_warning=options.brownout_warning,
+        brownout_critical=min(options.brownout_critical, options.brownout_warning),
     )
     monitor = Monitor(load_spec(), settings, roster, frame_specs, event_history)
     monitor.dbc = decoder

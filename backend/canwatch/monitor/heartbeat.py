@@ -33,7 +33,7 @@ DUPLICATE_PERIOD = 0.015  # a single controller sends every 20 ms
 HEARTBEAT_MEMO = 1024  # decoded heartbeat payloads kept (one new payload a second)
 ROBOT_KEY = "robot"
 
-Emit = Callable[..., None]
+Emit = Callable[..., object]
 
 
 class HeartbeatWatch:

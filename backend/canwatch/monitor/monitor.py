@@ -47,10 +47,20 @@ from canwatch.monitor.busload import (
     plain_bits,
     plain_bits_function,
 )
-from canwatch.monitor.events import ActiveAlarms, Alarm, DeviceRef, EventLog, MatchContext, Severity
+from canwatch.monitor.events import (
+    ActiveAlarms,
+    Alarm,
+    DeviceRef,
+    Event,
+    EventLog,
+    MatchContext,
+    Severity,
+)
+from canwatch.monitor.health import HealthWatch
 from canwatch.monitor.heartbeat import DUPLICATE_PERIOD, HeartbeatWatch
 from canwatch.monitor.identity import label, refresh_identity, what
 from canwatch.monitor.match import MAX_SAMPLES, BusMatch, SampleBudget
+from canwatch.monitor.matches import MatchLog
 from canwatch.monitor.state import (
     INTERVAL_RING,
     SPECIAL_BROADCAST,
@@ -92,6 +102,9 @@ class MonitorSettings:
     #: heartbeat change points kept, all buses together (None: every one); the rest
     #: are counted in ``Monitor.heartbeat_samples_dropped``
     max_heartbeat_samples: int | None = MAX_SAMPLES
+    #: battery voltage (PDH / PDP) under which a brownout is a warning, and critical
+    brownout_warning: float = 7.0
+    brownout_critical: float = 6.3
 
 
 def _count_bits(load: BusLoadMeter, frame: Frame) -> int:
@@ -206,6 +219,8 @@ class Monitor:
             self.sample_budget,
         )
         self.matches: dict[str, BusMatch] = self.heartbeats.matches
+        self.match_log = MatchLog()  # matches cut from the heartbeat (match reports)
+        self.health = HealthWatch(self)  # faults, brownouts, resets from payloads
         self._nonconforming_seen: set[tuple[str, int]] = set()
         self._quirks_noted: set[tuple[int, int]] = set()
         self._roster_checked: set[str] = set()
@@ -288,6 +303,7 @@ class Monitor:
                         _count_bits(load, frame)
                     continue
             data = frame.data
+            health = False  # a watched payload (monitor/health.py) changed
 
             # Bits on the wire (BusLoadMeter.add's sums). A plain frame (busload.py)
             # repeating the id's last counted payload reuses its count; a new 8-byte
@@ -345,10 +361,12 @@ class Monitor:
             else:
                 stats.first_t = stats.last_t = t
                 stats.last_data = stats.prev_data = data  # the baseline payload
+                health = stats.watch is not None
             stats.frames += 1
             if data != stats.last_data:
                 stats.prev_data = stats.last_data
                 stats.last_data = data
+                health = stats.watch is not None
             stats.changed = True
 
             device = stats.device  # set only for the device's own frames (evidence)
@@ -375,6 +393,9 @@ class Monitor:
                 if special == SPECIAL_HEARTBEAT:
                     if not remote:
                         self.heartbeats.frame(bus, t, data)
+                        hb = self.matches[bus.name].latest
+                        if hb is not None:
+                            self.match_log.heartbeat(bus.name, t, hb)
                 elif special == SPECIAL_BROADCAST:
                     self._broadcast(bus, frame)  # type 0, manufacturer 0
                 elif not remote:
@@ -384,6 +405,8 @@ class Monitor:
                     n = stats.frames
                     if not n & (n - 1) or not n & 127:
                         self._pending(stats)
+            if health and not remote:
+                self.health.frame(stats, t, data)
         for bus in buses.values():
             if bus.bulk_stats or bus.drop_ids:
                 _flush_bits(bus)
@@ -469,6 +492,9 @@ class Monitor:
             address.apis[fields.api_id] = stats
             if direction in OWN:
                 stats.device = address
+                stats.watch = self.health.watch_for(
+                    fields.device_type, fields.manufacturer, fields.api_id
+                )
                 if direction == "status":
                     self._status_api(address, stats)
             elif direction == "command":
@@ -859,14 +885,22 @@ class Monitor:
         alarm_key: str | None = None,
         extra: dict[str, Any] | None = None,
         **fields: Any,
-    ) -> None:
+    ) -> Event:
         if extra:
             fields.update(extra)
         match = self.match_context(bus, t)
         text = f"{message}, {match.describe()}" if match else message
-        self.events.emit(t, bus, kind, severity, text, device, match, fold_key=fold_key, **fields)
+        event = self.events.emit(
+            t, bus, kind, severity, text, device, match, fold_key=fold_key, **fields
+        )
         if alarm_key is not None:
             self.alarms.raise_alarm(Alarm(alarm_key, kind, severity, t, bus, text, device, match))
+        return event
+
+    def device_label_of(self, key: str) -> str:
+        """The label of the device at address ``key`` (the key itself if unknown)."""
+        state = self.addresses.get(key)
+        return self.device_label(state) if state is not None else key
 
     # ------------------------------------------------------------------ devices
     def _device_first_heard(self, device: DeviceState, t: float) -> None:
@@ -896,7 +930,7 @@ class Monitor:
         device.dirty = True
         ref = self.device_ref(device)
         t = last_seen + device.threshold
-        self._emit(
+        event = self._emit(
             t,
             device.bus,
             "device_offline",
@@ -907,6 +941,7 @@ class Monitor:
             threshold_ms=round(device.threshold * 1000.0, 1),
             last_seen=last_seen,
         )
+        self.health.device_offline(device, last_seen, t, event)
 
     def _device_online(self, device: DeviceState, t: float, gap: float) -> None:
         device.online = True
@@ -915,6 +950,7 @@ class Monitor:
         device.outage_end = t
         device.longest_outage = max(device.longest_outage, gap)
         self.alarms.clear(f"device_offline:{device.key}")
+        self.health.device_online(device, t, gap)
         ref = self.device_ref(device)
         self._emit(
             t,
@@ -1015,6 +1051,7 @@ class Monitor:
     def _error_frame(self, bus: BusState, frame: Frame) -> None:
         bus.error_frames += 1
         self.error_frames += 1
+        self.match_log.error_frame(frame.timestamp)
         bus.dirty = True
         info = decode_error_frame(frame.arbitration_id, frame.data)
         if info.is_bus_off:
@@ -1066,6 +1103,7 @@ class Monitor:
         threshold = self.settings.bus_load_threshold
         key = f"bus_load_high:{bus.name}"
         for w in windows:
+            self.match_log.bus_load(w.start + 1.0, w.utilization)
             high = w.utilization > threshold
             if high and key not in self.alarms:
                 self._emit(

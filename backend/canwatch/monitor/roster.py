@@ -10,6 +10,9 @@
     device_number = 12
     name = "Left drive leader"
     model = "SPARK MAX"        # optional
+    pdh_channel = 9            # optional: the PDH / PDP channel that powers it
+    can_order = 3              # optional: its place along the CAN wire (1 = next to
+                               # the robot controller), for "everything after X went silent"
 
 Names resolve through the spec tables (``shared/frc/ids.json``), case-insensitive.
 Numbers are accepted in the full field ranges, reserved ones included, because the
@@ -40,7 +43,9 @@ MANUFACTURER_RANGE = (0, 255)
 DEVICE_NUMBER_RANGE = (0, 63)
 
 _REQUIRED = ("bus", "device_type", "manufacturer", "device_number", "name")
-_KEYS = (*_REQUIRED, "model")
+_KEYS = (*_REQUIRED, "model", "pdh_channel", "can_order")
+PDH_CHANNEL_RANGE = (0, 23)  # a PDH has 24 channels, a PDP 16 (0-15)
+CAN_ORDER_RANGE = (1, 1000)
 
 RosterKey = tuple[str, int, int, int]  # bus, device_type, manufacturer, device_number
 
@@ -64,6 +69,8 @@ class RosterEntry:
     device_number: int
     name: str
     model: str | None = None
+    pdh_channel: int | None = None
+    can_order: int | None = None
 
     @property
     def key(self) -> RosterKey:
@@ -350,8 +357,24 @@ class _Parser:
         if model is not None and not model.strip():
             raise fail("model", "model is empty (leave it out instead)")
 
+        extra: dict[str, int | None] = {}
+        for key, (lo, hi), what in (
+            ("pdh_channel", PDH_CHANNEL_RANGE, "the PDH/PDP channel that powers it"),
+            ("can_order", CAN_ORDER_RANGE, "its place along the CAN wire"),
+        ):
+            value = table.get(key)
+            if value is not None and (not _is_int(value) or not lo <= value <= hi):
+                raise fail(key, f"{key} ({what}) must be a whole number {lo}-{hi}, not {value!r}")
+            extra[key] = value
         return RosterEntry(
-            bus, device_type, manufacturer, number, name.strip(), model.strip() if model else None
+            bus,
+            device_type,
+            manufacturer,
+            number,
+            name.strip(),
+            model.strip() if model else None,
+            extra["pdh_channel"],
+            extra["can_order"],
         )
 
     def number_or_name(

@@ -64,6 +64,7 @@ class IdStats:
         "target",
         "too_fast",
         "total_bits",
+        "watch",
     )
 
     def __init__(
@@ -118,6 +119,8 @@ class IdStats:
         self.bits_data = b""
         self.bits_dlc = -1
         self.bits = 0
+        # the health engine's rules for this id (monitor/health.py), None: not watched
+        self.watch: object | None = None
 
     def median_period(self) -> float | None:
         """Median of the recent inter-frame intervals, seconds (None below 2 frames)."""
