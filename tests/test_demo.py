@@ -294,7 +294,13 @@ def test_heartbeat_clock_follows_log_time(cycle: Summary) -> None:
 
 def test_faults_start_after_20s_and_sit_in_teleop() -> None:
     teleop = next(p for p in MATCH_PHASES if p.name == "teleop")
-    assert {f.name for f in DEMO_FAULTS} == {"spark12_silent", "heartbeat_gap", "can_s1_bus_errors"}
+    assert {f.name for f in DEMO_FAULTS} == {
+        "spark12_silent",
+        "heartbeat_gap",
+        "can_s1_bus_errors",
+        "battery_brownout",
+        "spark11_reboot",
+    }
     for f in DEMO_FAULTS:
         assert 20.0 <= f.start_s < f.end_s <= CYCLE_S
         assert teleop.start_s <= f.start_s and f.end_s <= teleop.end_s
@@ -381,7 +387,11 @@ def test_pdh_bus_voltage_is_plausible_and_sags_when_enabled(cycle: Summary) -> N
     # PDH status 4: bus volts, 12 bits at bit 0 of the LE bitstream, x 0.0078125 V.
     volts = [(t, ((d[1] & 0x0F) << 8 | d[0]) * 0.0078125) for t, d in cycle.pdh_volts]
     assert len(volts) > 8000
-    assert all(11.0 <= v <= 13.0 for _, v in volts), min(v for _, v in volts)
+    dip = fault("battery_brownout")
+    outside = [v for t, v in volts if not dip.start_s <= t < dip.end_s]
+    assert all(11.0 <= v <= 13.0 for v in outside), min(outside)
+    inside = [v for t, v in volts if dip.start_s <= t < dip.end_s]
+    assert inside and all(6.0 <= v <= 6.2 for v in inside)  # the scheduled brownout
     prematch = statistics.mean(v for t, v in volts if t < 8.0)
     teleop = [v for t, v in volts if 25.0 <= t < 160.0]
     assert 12.2 < prematch < 12.8
@@ -397,7 +407,11 @@ def test_spark_status0_fields_are_plausible(cycle: Summary) -> None:
         amps = (v >> 28 & 0xFFF) * 0.0366300
         temp = v >> 40 & 0xFF
         assert -1.0 <= duty * 3.0824e-5 <= 1.0
-        assert 10.5 < volts < 13.2
+        dip = fault("battery_brownout")
+        if dip.start_s - 0.02 <= t < dip.end_s + 0.02:  # the scheduled brownout
+            assert 5.9 < volts < 6.3 or 10.5 < volts < 13.2
+        else:
+            assert 10.5 < volts < 13.2
         assert 0.0 <= amps < 60.0
         assert 15 <= temp <= 90
         if t < 8.0:
@@ -504,3 +518,35 @@ async def test_demo_source_speed_scales_log_time() -> None:
 def test_demo_source_rejects_bad_speed() -> None:
     with pytest.raises(ValueError):
         DemoSource(speed=0.0)
+
+
+def test_health_faults_tell_their_story() -> None:
+    """One demo match through the monitor: the brownout, SPARK 11's reboot while enabled
+    (lost power, rebooted) and SPARK 12's CAN dropout (kept power), each once, and the
+    match report's verdict counts them."""
+    from canwatch.match_report import match_reports
+    from canwatch.monitor.monitor import Monitor
+    from canwatch.pipeline import Pipeline
+    from canwatch.spec import load_spec
+
+    monitor = Monitor(load_spec())
+    Pipeline(monitor).feed_all(DemoRobot().frames(CYCLE_S - 5.0))
+    events = monitor.events.sorted_by_time()
+    t0 = min(b.first_t for b in monitor.buses.values() if b.first_t is not None)
+    [brownout] = [e for e in events if e.kind == "brownout"]
+    assert brownout.severity == "critical"
+    assert brownout.fields["min_voltage"] == pytest.approx(6.1, abs=0.05)
+    assert brownout.t - t0 == pytest.approx(fault("battery_brownout").start_s, abs=0.03)
+    [reset] = [e for e in events if e.kind == "device_reset"]
+    assert reset.severity == "critical" and reset.device is not None
+    assert reset.device.device_number == 11
+    offline = {e.device.device_number: e for e in events if e.kind == "device_offline" and e.device}
+    assert offline[11].fields["cause"] == "lost_power"
+    assert offline[12].fields["cause"] == "lost_can"
+    [sticky] = [e for e in events if e.kind == "sticky_fault"]
+    assert sticky.fields["faults"] == ["CAN fault"]
+    [q42] = match_reports(monitor)
+    assert q42["name"] == "Q42 replay 1"
+    kinds = [p["kinds"] for p in q42["problems"]]
+    assert ["device_offline", "device_reset"] in kinds and ["brownout"] in kinds
+    assert q42["min_voltage"] == pytest.approx(6.1, abs=0.05)

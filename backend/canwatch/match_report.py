@@ -79,6 +79,7 @@ def _problems(events: list[Event], end_open: bool) -> list[dict[str, Any]]:
     problems: list[dict[str, Any]] = []
     resets_told: set[int] = set()
     outages: dict[str, dict[str, Any]] = {}  # device key -> latest outage problem
+    repeats: dict[tuple[str, str], dict[str, Any]] = {}
     for e in events:
         if e.severity not in LOUD:
             continue
@@ -128,9 +129,20 @@ def _problems(events: list[Event], end_open: bool) -> list[dict[str, Any]]:
                 _one(e, f"{_who(e)} channel {e.fields.get('channel')}{on}: {how} {_when(e)}")
             )
         else:
-            problems.append(_one(e, f"{e.kind}: {_plain(e)}"))
+            # the same kind on the same device (or bus) again: one problem, counted
+            key = (e.kind, e.device.key if e.device else e.bus)
+            same = repeats.get(key)
+            if same is not None:
+                same["events"].append(e.seq)
+                same["text"] = f"{same['_text']} (x{len(same['events'])})"
+                continue
+            p = _one(e, f"{e.kind}: {_plain(e)}")
+            p["_text"] = p["text"]
+            repeats[key] = p
+            problems.append(p)
     for p in problems:
         p.pop("_until", None)
+        p.pop("_text", None)
     return problems
 
 
@@ -206,6 +218,8 @@ def match_report(monitor: Monitor, m: MatchRecord, practice_index: int) -> dict[
     hints: list[str] = []
     for e in events:
         hint = e.fields.get("hint") if e.kind == "device_offline" else None
+        if isinstance(hint, str) and "group" not in e.fields:
+            hint = f"{_who(e)}: {hint}"  # a group's hint names its devices itself
         if isinstance(hint, str) and hint not in hints:
             hints.append(hint)
     return {

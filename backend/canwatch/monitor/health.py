@@ -188,6 +188,8 @@ class HealthWatch:
                 had_reset_rule = True
                 if value and prev is False and reset is None:
                     reset = rule
+                elif prev and not value:  # cleared (robot code or the pit)
+                    self.monitor.alarms.clear(f"device_reset:{device.key}")
             elif ev == "device_fault":
                 if value and rule.words not in h.active:
                     h.active[rule.words] = rule
@@ -450,7 +452,9 @@ class HealthWatch:
         ev.severity = ep.severity
         by = f" ({ep.voltage_by})" if ep.voltage_by else ""
         volts = f"battery down to {ep.min_voltage:.2f} V{by}" if ep.min_voltage is not None else ""
-        who = ", ".join(ep.sources)
+        who = ", ".join(ep.sources[:3])
+        if len(ep.sources) > 3:
+            who += f" and {len(ep.sources) - 3} more"
         parts = [p for p in (volts, f"reported by {who}" if who else "") if p]
         lasting = f" for {duration * 1000:.0f} ms" if not ongoing else " (ongoing)"
         ev.message = (

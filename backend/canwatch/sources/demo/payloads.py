@@ -275,6 +275,7 @@ class Payloads:
             "system_enable": p.alive0,  # as the hub sees the heartbeat
             "switchable_channel_on": True,  # the LEDs
             "total_current": p.total_amps,
+            "brownout": p.brownout,
         }
 
     def _spark_status0(self, n: int, inverted: bool, _t: int) -> Values:
@@ -292,8 +293,16 @@ class Payloads:
         }
 
     def _spark_status1(self, key: str, _t: int) -> Values:
-        # A sticky CAN fault once the device has dropped off the bus this match.
-        return {"sticky_fault_can": key in self.phys.dropped_out}
+        # A sticky CAN fault once the device has dropped off the bus this match; the
+        # brownout warning while the battery sags; has reset once it rebooted.
+        p = self.phys
+        reset = key in p.has_reset
+        return {
+            "sticky_fault_can": key in p.dropped_out,
+            "warning_brownout": p.brownout,
+            "warning_has_reset": reset,
+            "sticky_warning_has_reset": reset,
+        }
 
     def _spark_status2(self, n: int, _t: int) -> Values:
         _duty, _amps, rpm, pos = self.phys.spark[n]

@@ -31,10 +31,13 @@ from canwatch.sources.demo.script import (
     DEMO_FAULTS,
     TELEOP,
     US,
+    brownout_at,
     device_silent,
     dropped_out,
+    has_reset,
     heartbeat_lost,
     match_phase_at,
+    unpowered,
 )
 
 SIM_DT_US = 10_000  # physics step: 10 ms, the fastest frame period
@@ -45,6 +48,8 @@ LOW_CHANNEL_AMPS = (1.8, 0.7, 0.35, 1.2)
 LOW_CHANNEL_AMPS_TOTAL = sum(LOW_CHANNEL_AMPS)
 
 _INTAKE_KEY = f"spark{INTAKE_SPARK}"  # its key in the device table
+ARM_KEY = f"spark{ARM_SPARK}"
+BROWNOUT_VOLTS = 6.1  # the battery under a brownout fault
 _CUT_OFF = tuple(f.device for f in DEMO_FAULTS if f.kind == "device_silent" and f.device)
 
 
@@ -116,6 +121,8 @@ class Physics:
         self.talon_temp = [_AMBIENT_C + 6] * 4
         #: Devices cut off the bus earlier this cycle: their status shows a sticky CAN fault.
         self.dropped_out: frozenset[str] = frozenset()
+        self.has_reset: frozenset[str] = frozenset()  # rebooted this cycle (has reset)
+        self.brownout = False  # a brownout fault holds now
         self.cycle = -1
         # Derived once per step for the frame builders.
         self.spark: dict[int, tuple[float, float, float, float]] = {
@@ -197,6 +204,9 @@ class Physics:
         alive1 = enabled and not heartbeat_lost(BUS_SWERVE, ct)
         intake_gone = device_silent(_INTAKE_KEY, ct)
         self.dropped_out = frozenset(k for k in _CUT_OFF if dropped_out(k, ct))
+        arm_off = unpowered(ARM_KEY, ct)  # rebooting: no power, no output
+        self.has_reset = frozenset({ARM_KEY} if has_reset(ARM_KEY, ct) else ())
+        self.brownout = brownout_at(ct)
         self.enabled, self.alive0, self.alive1 = enabled, alive0, alive1
 
         if enabled:
@@ -260,7 +270,7 @@ class Physics:
             drive_amps[i] = min(40.0, 0.2 + 24.0 * abs(dd) + 0.15 * abs(lag))
 
         # Arm: P + gravity feed-forward; brake mode holds it while disabled.
-        if alive0:
+        if alive0 and not arm_off:
             duty = 2.0 * (arm_target - self.arm_pos) - 0.4 * self.arm_vel
             duty = _clamp(duty + 0.07 * math.cos(self.arm_pos), -0.55, 0.55)
             vel_target = (duty - 0.07 * math.cos(self.arm_pos)) * 3.2
@@ -270,7 +280,7 @@ class Physics:
         self.arm_vel += (vel_target - self.arm_vel) * dt / 0.15
         self.arm_pos = _clamp(self.arm_pos + self.arm_vel * dt, -0.05, 1.9)
         self.arm_motor_pos += self.arm_vel * dt * _ARM_GEAR / (2 * math.pi)
-        self.arm_amps = 0.15 + 30.0 * abs(duty)
+        self.arm_amps = 0.0 if arm_off else 0.15 + 30.0 * abs(duty)
 
         # Intake: runs only while its SPARK sees the heartbeat (not while unplugged).
         idut = intake if alive0 and not intake_gone else 0.0
@@ -305,6 +315,8 @@ class Physics:
         )
         self.amp_hours += self.total_amps * dt / 3600
         self.volts = 12.62 - 0.16 * self.amp_hours - _R_BATTERY * self.total_amps
+        if self.brownout:
+            self.volts = min(self.volts, BROWNOUT_VOLTS)
 
         # Motor temperature: I^2 heating against a slow cool-down toward ambient.
         spark_amps = (*self.steer_amps, self.arm_amps, self.intake_amps)

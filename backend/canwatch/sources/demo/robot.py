@@ -51,7 +51,7 @@ def _silences(device: DemoDevice, faults: Sequence[DemoFault]) -> tuple[tuple[in
     """The device's silent windows (open, cycle offsets in us) from the fault table."""
     out = []
     for f in faults:
-        if (f.kind == "device_silent" and f.device == device.key) or (
+        if (f.kind in ("device_silent", "device_reboot") and f.device == device.key) or (
             f.kind == "heartbeat_gap" and device.family == "heartbeat" and f.bus == device.bus
         ):
             out.append((int(f.start_s * US), int(f.end_s * US)))

@@ -50,6 +50,14 @@ can_s1_bus_errors  can_s1  120.0 - 120.004 s      error frames (is_error): id 0x
                                                   0x04 + 0x200) at 120.0031 s with d[1] =
                                                   0x08 (TX warning); can_s1 is busy with
                                                   retransmissions until 120.004 s.
+battery_brownout   can_s0  75.0 - 75.4 s          the battery sags to about 6.1 V: the PDH
+                                                  reads it and sets its brownout flag,
+                                                  every SPARK its brownout warning
+                                                  (``brownout``, critical).
+spark11_reboot     can_s0  135.0 - 135.8 s        SPARK 11 (arm) loses power: silent, its
+                                                  PDH channel (8) at 0 A, then back with
+                                                  has reset set until the cycle ends
+                                                  (``device_offline`` + ``device_reset``).
 =================  ======  =====================  =========================================
 
 Adding a fault: one :class:`DemoFault` entry in :data:`DEMO_FAULTS`. The generator
@@ -130,7 +138,7 @@ def match_number_for_cycle(cycle: int) -> int:
 
 # ------------------------------------------------------------------------------ faults
 
-FaultKind = Literal["device_silent", "heartbeat_gap", "error_frames"]
+FaultKind = Literal["device_silent", "device_reboot", "heartbeat_gap", "error_frames", "brownout"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -232,6 +240,29 @@ DEMO_FAULTS: tuple[DemoFault, ...] = (
         "d[1]=0x08 TX warning.",
         error_frames=_BUS_ERRORS,
     ),
+    DemoFault(
+        "battery_brownout",
+        "brownout",
+        BUS_MAIN,
+        (),
+        75.0,
+        75.4,
+        "The battery sags to about 6.1 V under a hard push (a tired battery, a loose main "
+        "lead): the PDH reads it and sets its brownout flag, every SPARK sets its brownout "
+        "warning.",
+    ),
+    DemoFault(
+        "spark11_reboot",
+        "device_reboot",
+        BUS_MAIN,
+        DEVICE_BY_KEY["spark11"].arbitration_ids,
+        135.0,
+        135.8,
+        "SPARK 11 (arm) loses power for a moment (a loose power connector): silent strictly "
+        "between start and end, its PDH channel (8) at 0 A meanwhile, then back with its "
+        "has-reset warning (active and sticky) until the cycle ends.",
+        device="spark11",
+    ),
 )
 
 
@@ -255,6 +286,27 @@ def device_silent(key: str, cycle_offset_s: float) -> bool:
         f.kind == "device_silent" and f.device == key and f.start_s < cycle_offset_s < f.end_s
         for f in DEMO_FAULTS
     )
+
+
+def unpowered(key: str, cycle_offset_s: float) -> bool:
+    """The device is rebooting (a ``device_reboot`` fault): no power, no frames."""
+    return any(
+        f.kind == "device_reboot" and f.device == key and f.start_s < cycle_offset_s < f.end_s
+        for f in DEMO_FAULTS
+    )
+
+
+def has_reset(key: str, cycle_offset_s: float) -> bool:
+    """The device rebooted earlier in this cycle: its has-reset flag until the pit clears it."""
+    return any(
+        f.kind == "device_reboot" and f.device == key and cycle_offset_s >= f.end_s
+        for f in DEMO_FAULTS
+    )
+
+
+def brownout_at(cycle_offset_s: float) -> bool:
+    """A ``brownout`` fault holds: the battery sags under its brownout level."""
+    return any(f.kind == "brownout" and f.start_s <= cycle_offset_s < f.end_s for f in DEMO_FAULTS)
 
 
 def dropped_out(key: str, cycle_offset_s: float) -> bool:
