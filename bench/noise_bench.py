@@ -80,11 +80,39 @@ def phoenix6_unknown_apis(s: float) -> list[Frame]:
     return rt.merged(*streams)
 
 
+def _spark_status1(number: int, s: float, flags: Callable[[float], int], **kw: Any) -> list[Frame]:
+    """SPARK ``number`` (fw 25+) whose status 1 (0x2E1) payload is ``flags(t)`` as a
+    little-endian integer (faults byte 0, warnings byte 2, sticky 3 and 5)."""
+    base = [f for f in rt.spark(number, 0.0, s, **kw) if (f.arbitration_id >> 6) & 0x3FF != 0x2E1]
+    status1 = [
+        Frame(f.timestamp, f.bus, f.arbitration_id, flags(f.timestamp).to_bytes(8, "little"))
+        for f in rt.spark(number, 0.0, s, **kw)
+        if (f.arbitration_id >> 6) & 0x3FF == 0x2E1
+    ]
+    return rt.merged(base, status1)
+
+
+HAS_RESET = 1 << 22  # status 1 warnings byte 2, bit 6 (REV's spark.public.dbc)
+STICKY_HAS_RESET = 1 << 46  # sticky warnings byte 5, bit 6
+
+
+def powered_robot(s: float) -> list[Frame]:
+    """A robot on a PDH whose battery sags to 9.5 V on every hard push, with SPARKs that
+    booted before the log (has reset latched, as after every power-up) and one with a
+    sticky sensor fault from last week: nothing here is a problem now."""
+    streams = [rt.heartbeats(0.0, s, phases=PHASES), rt.pdh(1, 0.0, s)]
+    streams.append(_spark_status1(31, s, lambda t: HAS_RESET | STICKY_HAS_RESET))
+    streams.append(_spark_status1(32, s, lambda t: STICKY_HAS_RESET | 1 << 26))  # sticky sensor
+    streams.append(rt.spark(33, 0.0, s))
+    return rt.merged(*streams)
+
+
 HEALTHY: dict[str, Callable[[float], list[Frame]]] = {
     "roboRIO 2020 (Phoenix 5, probes, broadcasts)": roborio_2020,
     "logger keeping only changed heartbeats": deduped_logger,
     "SystemCore, heartbeat on five buses": systemcore_five_buses,
     "devices with unpublished frames (Phoenix 6)": phoenix6_unknown_apis,
+    "PDH battery sag, SPARK boot flags and old sticky faults": powered_robot,
 }
 
 
@@ -140,6 +168,46 @@ def _two_controllers(s: float) -> list[Frame]:
                      for f in second])  # fmt: skip
 
 
+def _brownout(s: float) -> list[Frame]:
+    dip = (s / 2, s / 2 + 0.3)
+    frames = []
+    low = (round(6.0 / 0.0078125) | 1 << 12 | 1 << 16).to_bytes(8, "little")  # + brownout bit
+    for f in powered_robot(s):
+        status4 = (f.arbitration_id >> 6) & 0x3FF == 0x064 and (f.arbitration_id >> 16) & 0xFF == 5
+        if status4 and dip[0] <= f.timestamp < dip[1]:
+            f = Frame(f.timestamp, f.bus, f.arbitration_id, low)
+        frames.append(f)
+    return frames
+
+
+def _spark_reset(s: float) -> list[Frame]:
+    at = s / 2
+    base = [f for f in powered_robot(s) if (f.arbitration_id & 0x3F) != 33]
+    return rt.merged(
+        base,
+        _spark_status1(33, s, lambda t: HAS_RESET if t >= at + 0.8 else 0,
+                       outages=[(at, at + 0.8)]),
+    )  # fmt: skip
+
+
+def _two_serials(s: float) -> list[Frame]:
+    twin = [
+        Frame(round(f.timestamp + 0.005, 6), f.bus, f.arbitration_id,
+              (0x7777_0000).to_bytes(4, "little") if (f.arbitration_id >> 6) & 0x3FF == 0x2F0
+              else f.data)
+        for f in rt.spark(33, 0.0, s, setpoints=False, seed=5)
+    ]  # fmt: skip
+    return rt.merged(powered_robot(s), twin)
+
+
+def _overcurrent(s: float) -> list[Frame]:
+    base = [f for f in powered_robot(s) if (f.arbitration_id & 0x3F) != 33]
+    return rt.merged(
+        base,
+        _spark_status1(33, s, lambda t: 1 << 17 if s / 2 <= t < s / 2 + 1 else 0),
+    )
+
+
 FAULTS = (
     Fault("SPARK silent 1.5 s", "device_offline", _spark_outage),
     Fault("Talon commanded, unplugged", "device_unanswered", _unplugged_talon),
@@ -149,6 +217,10 @@ FAULTS = (
     Fault("Disable broadcast", "broadcast", _disable_broadcast),
     Fault("bus off", "bus_off", _bus_off),
     Fault("two heartbeat sources", "heartbeat_duplicate", _two_controllers),
+    Fault("battery dips to 6.0 V (PDH brownout)", "brownout", _brownout),
+    Fault("SPARK reboots while enabled", "device_reset", _spark_reset),
+    Fault("two SPARKs, two serials, one id", "duplicate_device", _two_serials),
+    Fault("SPARK over current warning", "device_fault", _overcurrent),
 )
 
 

@@ -46,6 +46,18 @@ def _positive(text: str) -> float:
     return value
 
 
+def _brownout_volts(text: str) -> tuple[float, float]:
+    """``WARN,CRIT`` battery volts (``7.0,6.3``); one number sets the warning level only."""
+    parts = [p.strip() for p in text.split(",")]
+    if not 1 <= len(parts) <= 2:
+        raise argparse.ArgumentTypeError(f"expected WARN,CRIT volts, e.g. 7.0,6.3: {text!r}")
+    warn = _positive(parts[0])
+    crit = _positive(parts[1]) if len(parts) == 2 else min(6.3, warn)
+    if crit > warn or warn > 30:
+        raise argparse.ArgumentTypeError(f"need CRIT <= WARN <= 30 V: {text!r}")
+    return warn, crit
+
+
 def _bitrate(text: str) -> int:
     try:
         value = int(text)
@@ -91,6 +103,13 @@ def _add_monitor_options(p: argparse.ArgumentParser) -> None:
         default=80.0,
         metavar="PERCENT",
         help="bus_load_high above this utilization for a full second (default 80)",
+    )
+    p.add_argument(
+        "--brownout-volts",
+        type=_brownout_volts,
+        default=(7.0, 6.3),
+        metavar="WARN,CRIT",
+        help="battery brownout warning and critical levels (default 7.0,6.3)",
     )
 
 
@@ -140,6 +159,8 @@ def _monitor(args: argparse.Namespace) -> Monitor:
         bitrate=args.bitrate,
         data_bitrate=args.data_bitrate,
         load_threshold=args.load_threshold,
+        brownout_warning=args.brownout_volts[0],
+        brownout_critical=args.brownout_volts[1],
         spec_dirs=args.spec_dir,
         dbc=args.dbc,
     )
@@ -359,6 +380,9 @@ def _add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[
     mon.add_argument("--data-bitrate", type=_bitrate, help="CAN FD data bit rate")
     mon.add_argument("--load-threshold", type=_positive, metavar="PERCENT", help="default 80")
     mon.add_argument(
+        "--brownout-volts", type=_brownout_volts, metavar="WARN,CRIT", help="default 7.0,6.3"
+    )
+    mon.add_argument(
         "--spec-dir", dest="spec_dirs", type=Path, action="append", metavar="DIR",
         help="more frame-spec JSON files (repeatable)",
     )  # fmt: skip
@@ -393,6 +417,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
         "allowed_origins", "delta_hz", "record_dir",
     )  # fmt: skip
     overrides = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
+    if getattr(args, "brownout_volts", None) is not None:
+        overrides["brownout_warning"], overrides["brownout_critical"] = args.brownout_volts
     if args.record is not None:
         overrides["record_dir"] = args.record
         overrides["record"] = True

@@ -69,13 +69,15 @@ class MatchLog:
         if hb.match_number > 0:
             key = (hb.match_number, hb.tournament_type, hb.replay_number)
             if cur is not None and (cur.practice or key != self._key(cur)):
-                self._close(cur, t)
+                # ends at its own last heartbeat (a practice run: when it was disabled)
+                self._close(cur, cur.disabled_since if cur.practice and cur.disabled_since
+                            else cur.end)  # fmt: skip
                 cur = None
             if cur is None:
                 cur = self._open(bus, t, hb, practice=False)
         else:
             if cur is not None and not cur.practice:
-                self._close(cur, t)
+                self._close(cur, cur.end)
                 cur = None
             if cur is None:
                 if not enabled:
@@ -87,6 +89,11 @@ class MatchLog:
                 elif t - cur.disabled_since > RUN_GAP:
                     self._close(cur, cur.disabled_since)
                     return
+            elif cur.disabled_since is not None and t - cur.disabled_since > RUN_GAP:
+                # enabled again after a long pause (judged here too: a heartbeat that
+                # repeats is seen once per change, so the pause may end unobserved)
+                self._close(cur, cur.disabled_since)
+                cur = self._open(bus, t, hb, practice=True)
             else:
                 cur.disabled_since = None
         cur.end = t
