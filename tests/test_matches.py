@@ -176,3 +176,37 @@ can_order = 2
         parse_roster(text.replace("can_order = 2", 'can_order = "2"'))
     with pytest.raises(RosterError, match="did you mean 'pdh_channel'"):
         parse_roster(text.replace("pdh_channel", "pdh_chanel"))
+
+
+def test_wpilog_carries_health_events_with_their_match_and_final_story(tmp_path: Path) -> None:
+    import importlib
+
+    from canwatch.export import export_log
+    from tests.test_export import read_wpilog
+    from tests.test_health import Q7, pdh_frames, spark_frames
+
+    def volts(t: float) -> float:
+        return 6.0 if 10.0 <= t < 10.4 else 12.4
+
+    def status1(t: float) -> dict[str, bool]:
+        return {"warning_has_reset": t >= 14.8}
+
+    frames = rt.merged(
+        rt.heartbeats(0.0, 25.0, phases=Q7),
+        pdh_frames(1, 25.0, volts=volts),
+        spark_frames(12, 25.0, status1=status1, outages=[(14.0, 14.8)]),
+    )
+    log = tmp_path / "q7.log"
+    log.write_text("".join(format_line(f) for f in frames))
+    out = tmp_path / "q7.wpilog"
+    export_log(log, "wpilog", out)
+    _, entries = read_wpilog(importlib.import_module("wpiutil.log"), out)
+    records = [json.loads(v) for _, v in entries["/canwatch/EventRecords"][2]]
+    by_kind = {r["kind"]: r for r in records}
+    assert [r["kind"] for r in records].count("brownout") == 1  # once, with its end
+    assert by_kind["brownout"]["duration_ms"] == pytest.approx(400, abs=25)
+    assert by_kind["brownout"]["match_name"] == "Q7"
+    assert by_kind["device_offline"]["cause"] == "lost_power"  # told on its return
+    assert by_kind["device_reset"]["match_id"] == 1
+    times = [r["t"] for r in records]
+    assert times == sorted(times)

@@ -41,6 +41,7 @@ from canwatch.decode.can_id import decode_id
 from canwatch.decode.decoders import FrameDecoder
 from canwatch.decode.heartbeat import HEARTBEAT_ID, Heartbeat
 from canwatch.frame import Frame
+from canwatch.match_report import match_name_at
 from canwatch.monitor.events import DeviceRef, Event
 from canwatch.monitor.match import sample_dict
 from canwatch.monitor.monitor import Monitor
@@ -54,6 +55,8 @@ SignalKind = Literal["boolean", "double", "string"]
 SAMPLE_PERIOD_S: Final = 0.100
 #: The monitor folds an event's repeats into it for this long (EventLog.emit).
 FOLD_WINDOW_S: Final = 1.0
+#: a brownout or a dropout waits this long at most for its end / its cause (log time)
+SETTLE_MAX_S: Final = 10.0
 #: Flush the wpilog after about this many bytes of records (its buffer holds 1 MiB).
 _FLUSH_BYTES: Final = 256 * 1024
 
@@ -274,27 +277,47 @@ def periodic_values(monitor: Monitor, names: DeviceNames) -> list[PeriodicValue]
     return out
 
 
+def _settled(event: Event, now: float) -> bool:
+    """Is the event's story told? A brownout until it ends, a dropout until its device is
+    back (its cause is told on return), each for at most SETTLE_MAX_S."""
+    if now - event.t > SETTLE_MAX_S:
+        return True
+    if event.kind == "brownout":
+        return event.fields.get("end") is not None
+    if event.kind == "device_offline":
+        return "outage_ms" in event.fields
+    return True
+
+
 class EventQueue:
     """Events in log-time order, each released once its repeats can no longer fold
-    into it, so the count it carries is final."""
+    into it, so the count it carries is final, and once its story is told (a brownout's
+    duration, a dropout's cause: :func:`_settled`); later events wait for it, so the
+    order holds. An event is released once."""
 
     def __init__(self) -> None:
         self._pending: dict[int, Event] = {}
+        self._released: set[int] = set()
 
     def take(self, monitor: Monitor) -> None:
         for event in monitor.events.drain_changed():
-            self._pending[event.seq] = event  # a folded repeat: the same event again
+            if event.seq not in self._released:
+                self._pending[event.seq] = event  # a folded repeat: the same event again
 
     def ready(self, now: float | None) -> list[Event]:
         """Events whose fold window closed before ``now`` (None: all), in order."""
+        waiting = sorted(self._pending.values(), key=lambda e: (e.t, e.seq))
         if now is None:
-            out = list(self._pending.values())
-            self._pending.clear()
+            out = waiting
         else:
-            out = [e for e in self._pending.values() if e.t + FOLD_WINDOW_S < now]
-            for e in out:
-                del self._pending[e.seq]
-        out.sort(key=lambda e: (e.t, e.seq))
+            out = []
+            for e in waiting:
+                if not (e.t + FOLD_WINDOW_S < now and _settled(e, now)):
+                    break
+                out.append(e)
+        for e in out:
+            del self._pending[e.seq]
+            self._released.add(e.seq)
         return out
 
 
@@ -303,6 +326,10 @@ def event_record(monitor: Monitor, names: DeviceNames, event: Event) -> dict[str
     monitor's events, not the file's) with the device's key and label."""
     out = event.to_dict()
     del out["seq"]
+    # the match it happened in (monitor/matches.py), as the match reports name it
+    found = monitor.match_log.at(event.t)
+    out["match_id"] = found.id if found is not None else None
+    out["match_name"] = match_name_at(monitor, found) if found is not None else None
     ref = event.device
     out["device_key"] = ref.key if ref is not None else None
     out["device_label"] = names.label(ref) if ref is not None else None

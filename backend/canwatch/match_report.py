@@ -44,6 +44,12 @@ def match_name(monitor: Monitor, m: MatchRecord, practice_index: int) -> str:
     return f"{name} replay {m.replay_number}" if m.replay_number else name
 
 
+def match_name_at(monitor: Monitor, m: MatchRecord) -> str:
+    """``m``'s name as the match reports give it (practice runs are numbered)."""
+    practice = sum(1 for x in monitor.match_log.matches if x.practice and x.id <= m.id)
+    return match_name(monitor, m, practice)
+
+
 def _when(e: Event) -> str:
     match = e.match
     if match is None:
