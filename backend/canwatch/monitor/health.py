@@ -638,8 +638,11 @@ class HealthWatch:
     def device_online(self, device: DeviceState, t: float, gap: float) -> None:
         h = self.state(device)
         h.returned = True
-        if h.offline_event is not None:
-            h.offline_event.fields["outage_ms"] = round(gap * 1000.0, 1)
+        ev = h.offline_event
+        if ev is not None:
+            ev.fields["outage_ms"] = round(gap * 1000.0, 1)
+            if self.monitor.events.track_changes:  # sent again (same seq) to live clients
+                self.monitor.events.changed[ev.seq] = ev
 
     def _group(self, device: DeviceState, last_seen: float) -> None:
         members: list[tuple[DeviceState, DeviceHealth]] = []
