@@ -210,3 +210,24 @@ def test_wpilog_carries_health_events_with_their_match_and_final_story(tmp_path:
     assert by_kind["device_reset"]["match_id"] == 1
     times = [r["t"] for r in records]
     assert times == sorted(times)
+
+
+async def test_rest_faults_lists_chips_in_plain_words(tmp_path: Path) -> None:
+    from canwatch.api.app import create_app
+    from tests.test_health import Q7, spark_frames
+
+    def status1(t: float) -> dict[str, bool]:
+        return {"sticky_fault_sensor": True, "warning_stall": t >= 5.0}
+
+    frames = rt.merged(rt.heartbeats(0.0, 8.0, phases=Q7), spark_frames(8, 8.0, status1=status1))
+    log = tmp_path / "faults.log"
+    log.write_text("".join(format_line(f) for f in frames))
+    app = create_app(replay_settings(tmp_path, log))
+    async with serving(app) as client:
+        await replayed(app)
+        [spark] = (await client.get("/api/faults")).json()
+    assert spark["key"] == "can0/2/5/8"
+    assert [(c["words"], c["state"]) for c in spark["faults"]] == [
+        ("Stall", "active"),
+        ("Sensor fault", "sticky"),
+    ]

@@ -408,6 +408,24 @@ class MatchReport(_Model):
     events: int = Field(description="events inside it")
 
 
+class FaultChip(_Model):
+    words: str = Field(description="plain words: 'Brownout', 'Has reset', 'Over current'")
+    severity: Severity
+    state: Literal["active", "sticky"] = Field(description="sticky: since last power-up")
+    meaning: str
+    check: str = Field(description="what to check")
+
+
+class DeviceHealth(_Model):
+    """A device with something to say about its health (shared/frc/health.json)."""
+
+    key: str
+    label: str
+    firmware: str | None = Field(description="from its firmware frame (SPARK, PDH)")
+    resets: int = Field(description="reboots seen since start-up")
+    faults: list[FaultChip] = Field(description="active faults first, then sticky ones")
+
+
 class Alarm(_Model):
     key: str = Field(description="stable while the condition holds")
     kind: str
@@ -732,7 +750,7 @@ def protocol_json_schema() -> dict[str, Any]:
         Hello, Snapshot, Delta, Frames, Pong, ErrorMessage,
         SubscribeRequest, UnsubscribeRequest, ResyncRequest, PingRequest,
         Recording, HistoryBound, ConnectionCounts, Health, RawFrame, ErrorResponse,
-        MatchMode, MatchProblem, MatchDevice, MatchReport,
+        MatchMode, MatchProblem, MatchDevice, MatchReport, FaultChip, DeviceHealth,
     ]  # fmt: skip
     _, top = models_json_schema(
         [(m, "serialization") for m in objects], ref_template="#/$defs/{model}"
@@ -768,6 +786,7 @@ def protocol_json_schema() -> dict[str, Any]:
             "/api/match": {"type": "array", "items": {"$ref": ref("Match")}},
             "/api/matches": {"type": "array", "items": {"$ref": ref("MatchReport")}},
             "/api/matches/{id}": {"$ref": ref("MatchReport")},
+            "/api/faults": {"type": "array", "items": {"$ref": ref("DeviceHealth")}},
             "/api/alarms": {"type": "array", "items": {"$ref": ref("Alarm")}},
             "/api/events": {"type": "array", "items": {"$ref": ref("Event")}},
             "/api/buses": {"type": "array", "items": {"$ref": ref("Bus")}},

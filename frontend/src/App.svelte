@@ -11,6 +11,7 @@
   import Devices from './views/Devices.svelte';
   import Frames from './views/Frames.svelte';
   import MatchBar from './views/MatchBar.svelte';
+  import Matches from './views/Matches.svelte';
   import Nav from './views/Nav.svelte';
 
   let { app }: { app: App } = $props();
@@ -72,6 +73,8 @@
       <Devices />
     {:else if tab === 'frames'}
       <Frames />
+    {:else if tab === 'matches'}
+      <Matches />
     {:else}
       <Buses />
     {/if}

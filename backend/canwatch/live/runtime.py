@@ -355,6 +355,12 @@ class LiveRuntime:
 
         return match_reports(self.monitor)
 
+    def device_health(self) -> list[dict[str, Any]]:
+        """Firmware, resets and fault chips of every device with something to say."""
+        from canwatch.report import device_health
+
+        return device_health(self.monitor)
+
     def alarm_dicts(self) -> list[dict[str, Any]]:
         return [a.to_dict() for a in self.monitor.alarms.ordered()]
 

@@ -82,8 +82,9 @@ export function buildLog(): string {
       }
     }
     if (ms % 50 === 0) {
-      // a power distribution hub (type 8, REV) with changing channel currents
-      lines.push(`${stamp} ${hex8(frcId(8, 5, 6, 0, 1))}#${byte(ms / 50)}10203040506070`);
+      // a power distribution hub (type 8, REV) with changing channel currents; bits 30,
+      // 31, 62 and 63 (channels 0-3 breaker faults) clear: no breaker tripped
+      lines.push(`${stamp} ${hex8(frcId(8, 5, 6, 0, 1))}#${byte(ms / 50)}10203040506030`);
     }
   }
   return lines.join('\n') + '\n';

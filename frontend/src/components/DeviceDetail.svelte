@@ -5,6 +5,7 @@
 -->
 <script lang="ts">
   import type { Device } from '../lib/protocol';
+  import FaultChips from './FaultChips.svelte';
   import type { PayloadView } from '../lib/payloads';
   import { displayName, STATUS_LABEL, typeModel } from '../lib/devices';
   import {
@@ -60,6 +61,8 @@
     </div>
     <button type="button" bind:this={closeButton} onclick={onClose} aria-label="Close device detail">Close</button>
   </header>
+
+  <FaultChips deviceKey={device.key} />
 
   <dl class="facts">
     <div><dt>Key</dt><dd class="mono">{device.key}</dd></div>

@@ -1,9 +1,10 @@
-/** The four views; the URL hash keeps the tab so a reload (or a shared link) stays put. */
+/** The views; the URL hash keeps the tab so a reload (or a shared link) stays put. */
 export const TABS = [
   { id: 'alarms', label: 'Alarms' },
   { id: 'devices', label: 'Devices' },
   { id: 'frames', label: 'Frames' },
   { id: 'buses', label: 'Buses' },
+  { id: 'matches', label: 'Matches' },
 ] as const;
 
 export type TabId = (typeof TABS)[number]['id'];

@@ -1,6 +1,7 @@
 """``GET /api/matches`` and ``GET /api/matches/{id}``: the matches the heartbeat cut since
 start-up (the current one live), each told as a story: verdict, problems, devices,
-minimum battery voltage, peak bus load, error frames, root-cause hints."""
+minimum battery voltage, peak bus load, error frames, root-cause hints; and
+``GET /api/faults``: each device's health chips (the match story's source)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,13 @@ from canwatch import protocol
 from canwatch.api.deps import RuntimeDep
 
 router = APIRouter(tags=["matches"])
+
+
+@router.get("/api/faults", response_model=list[protocol.DeviceHealth], tags=["devices"])
+def faults(runtime: RuntimeDep) -> list[dict[str, Any]]:
+    """Each device's health in plain words: active faults, sticky faults since its last
+    power-up, resets and firmware (devices with nothing to say are left out)."""
+    return runtime.device_health()
 
 
 @router.get("/api/matches", response_model=list[protocol.MatchReport])
