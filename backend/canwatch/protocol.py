@@ -86,6 +86,11 @@ EventKind = Literal[
     "bus_health_rx_dropped",
     "bus_health_unavailable",
     "bus_health_available",
+    # the 2027 heartbeat proposal (wpilib-docs PR 3341, canwatch.monitor.heartbeat)
+    "heartbeat_layout",
+    "heartbeat_layout_unknown",
+    "buses_crossed",
+    "buses_crossed_cleared",
     # the NetworkTables publisher (--nt, canwatch.live.networktables)
     "nt_connected",
     "nt_lost",
@@ -371,6 +376,11 @@ class BusDetails(_Model):
     interface: str = Field(description="the python-can interface, e.g. socketcan")
     channel: str = Field(description="e.g. can_s0, /dev/ttyACM0")
     bitrate: int | None = Field(description="the CAN bit rate asked for; null: the interface's")
+    dropped_frames: int | None = Field(
+        default=None,
+        description="SocketCAN: frames the kernel dropped because canwatch's receive queue "
+        "was full (SO_RXQ_OVFL); null on other interfaces",
+    )
 
 
 class SlcanDetails(_Model):

@@ -12,6 +12,12 @@ The official page's C struct misleads: load the payload as a BIG-endian uint64 `
 Field positions come from ``shared/frc/heartbeat.json``. Observed semantics (not
 documented upstream): year = (calendar year - 1900) mod 64, month is 0-based, time
 of day is UTC, match time 255 outside an FMS match.
+
+The 2027 proposal (wpilib-docs PR 3341) keeps only the flags in the heartbeat and sends
+the match state and the clock in a separate, slower system information packet whose
+device number is the bus number: :func:`decode_fields` reads either from its layout,
+:func:`compose` makes the one :class:`Heartbeat` the rest of canwatch reads from the
+two, and :class:`SystemInfo` is the packet.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import datetime as dt
 from dataclasses import dataclass
 from typing import Literal
 
-from canwatch.spec import HeartbeatLayout
+from canwatch.spec import HeartbeatField, HeartbeatLayout
 
 HEARTBEAT_ID = 0x01011840
 
@@ -75,6 +81,54 @@ def decode_heartbeat(data: bytes, layout: HeartbeatLayout) -> Heartbeat:
     for f in layout.fields:
         raw = (v >> f.start) & ((1 << f.length) - 1)
         values[f.name] = bool(raw) if f.is_bool else raw
+    return Heartbeat(**values)  # type: ignore[arg-type]
+
+
+def decode_fields(data: bytes, fields: tuple[HeartbeatField, ...]) -> dict[str, int | bool]:
+    """The named fields of a big-endian uint64 payload (no length check)."""
+    v = int.from_bytes(data, "big")
+    return {
+        f.name: bool(raw) if f.is_bool else raw
+        for f in fields
+        for raw in ((v >> f.start) & ((1 << f.length) - 1),)
+    }
+
+
+#: what a heartbeat of the 2027 layout says before any information packet: no match
+#: (match time 255), no date (day 0 is none: the clock reads as not set), tournament 0
+_UNKNOWN: dict[str, int | bool] = {
+    "match_time": 255, "match_number": 0, "replay_number": 0, "tournament_type": 0,
+    "year": 0, "month": 0, "day": 0, "hour": 0, "minute": 0, "second": 0,
+}  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True)
+class SystemInfo:
+    """The controller's system information packet (2027 proposal): the bus it was sent
+    on, the match state and the clock; fields the proposal leaves open are absent."""
+
+    bus_number: int
+    values: tuple[tuple[str, int | bool], ...]
+
+    def get(self, name: str) -> int | bool | None:
+        return dict(self.values).get(name)
+
+
+def decode_system_info(
+    arbitration_id: int, data: bytes, fields: tuple[HeartbeatField, ...]
+) -> SystemInfo:
+    return SystemInfo(arbitration_id & 0x3F, tuple(decode_fields(data, fields).items()))
+
+
+def compose(flags: dict[str, int | bool], info: SystemInfo | None) -> Heartbeat:
+    """A 2027-layout heartbeat's flags with its bus's latest information packet."""
+    values = dict(_UNKNOWN)
+    if info is not None:
+        values.update(info.values)
+    values.update(
+        (name, bool(flags.get(name, False)))
+        for name in ("red_alliance", "enabled", "autonomous", "test", "watchdog")
+    )
     return Heartbeat(**values)  # type: ignore[arg-type]
 
 

@@ -13,17 +13,33 @@ The timeout follows each bus's cadence: 100 ms (the spec) on a bus that carries 
 heartbeat every 20 ms; on a log whose logger keeps only changed heartbeats (about one a
 second, every interval ending in a change) 1.5 s; no judgment before the cadence is
 known (3 intervals), so the first frames of a log are not an outage.
+
+Layouts are data (``shared/frc/heartbeat.json``): the current one is the default; a bus
+switches to the 2027 proposal's (wpilib-docs PR 3341: flags only) once its heartbeat
+arrives as CAN FD or its system information packet is heard (``heartbeat_layout``,
+info), and that packet then gives the match state and the clock. A heartbeat of a length
+no layout has is never decoded: it still proves the controller alive, is counted, its
+bytes are kept and one ``heartbeat_layout_unknown`` warning per bus says so. An
+information packet whose bus number is not the bus it arrived on raises the critical
+``buses_crossed`` ("the cable for bus 2 is plugged into can_s1").
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-from canwatch.decode.heartbeat import Heartbeat, HeartbeatError, decode_heartbeat
+from canwatch.decode.heartbeat import (
+    Heartbeat,
+    HeartbeatError,
+    compose,
+    decode_fields,
+    decode_heartbeat,
+    decode_system_info,
+)
 from canwatch.monitor.events import ActiveAlarms
 from canwatch.monitor.match import BusMatch, SampleBudget, Silence
 from canwatch.monitor.state import BusState
-from canwatch.spec import HeartbeatLayout
+from canwatch.spec import HeartbeatLayout, InfoPacket, SpecTables
 
 HEARTBEAT_TIMEOUT = 0.100  # spec: no heartbeat for 100 ms -> robot program hung
 DEDUPED_TIMEOUT = 1.5  # a log of changed heartbeats only: the clock changes every second
@@ -46,8 +62,19 @@ class HeartbeatWatch:
         alarms: ActiveAlarms,
         keep_samples: bool,
         budget: SampleBudget,
+        spec: SpecTables | None = None,
     ) -> None:
         self.layout = layout
+        self.spec = spec
+        #: the layouts a bus may switch to (heartbeat.json's selected_when), by name
+        self.layouts = {
+            lay.name: lay for lay in (spec.heartbeat_layouts if spec else ()) if lay.selected_when
+        }
+        self.info_packet: InfoPacket | None = (
+            spec.info_packets[0] if spec and spec.info_packets else None
+        )
+        # (layout, payload, bus match, its packet's version) -> decoded 2027 heartbeat
+        self._decoded_other: dict[tuple[str, bytes, int, int], Heartbeat] = {}
         self.emit = emit
         self.alarms = alarms
         self.keep_samples = keep_samples
@@ -60,40 +87,40 @@ class HeartbeatWatch:
         self.watchdog_alarm = False
 
     # ------------------------------------------------------------------ per frame
-    def frame(self, bus: BusState, t: float, data: bytes) -> None:
-        match = self.matches.get(bus.name)
+    def _match(self, bus: str) -> BusMatch:
+        match = self.matches.get(bus)
         if match is None:
-            match = self.matches[bus.name] = BusMatch(bus.name)
-        # Decoded once per distinct payload: a robot resends the same heartbeat for a
-        # second at a time (the match time ticks in seconds). A Heartbeat is frozen,
-        # so every repeat shares the object; `hb is prev` below marks such a repeat.
+            match = self.matches[bus] = BusMatch(bus)
+        return match
+
+    def frame(self, bus: BusState, t: float, data: bytes, fd: bool = False) -> None:
+        match = self._match(bus.name)
+        if match.layout_name is None and fd and self.layouts:
+            self._switch(match, t, "fd")
         key = data if type(data) is bytes else bytes(data)
-        hb = self._decoded.get(key)
-        if hb is None:
-            try:
-                hb = decode_heartbeat(data, self.layout)
-            except HeartbeatError:
-                match.bad_frames += 1
+        if match.layout_name is None:
+            # Decoded once per distinct payload: a robot resends the same heartbeat for a
+            # second at a time (the match time ticks in seconds). A Heartbeat is frozen,
+            # so every repeat shares the object; `hb is prev` below marks such a repeat.
+            hb = self._decoded.get(key)
+            if hb is None:
+                try:
+                    hb = decode_heartbeat(data, self.layout)
+                except HeartbeatError:
+                    self._unknown(match, t, key, fd)
+                    return
+                if len(self._decoded) >= HEARTBEAT_MEMO:
+                    self._decoded.clear()
+                self._decoded[key] = hb
+        else:
+            found = self._decoded_2027(match, key)
+            if found is None:
+                self._unknown(match, t, key, fd)
                 return
-            if len(self._decoded) >= HEARTBEAT_MEMO:
-                self._decoded.clear()
-            self._decoded[key] = hb
+            hb = found
         prev = match.latest
-        if prev is not None:
-            gap = t - match.latest_t
-            if gap > match.timeout and match.judged and not match.lost:
-                self._silent(match, match.latest_t + match.timeout)
-            if gap >= 0.0:
-                match.interval(gap, hb is not prev, HEARTBEAT_TIMEOUT, DEDUPED_TIMEOUT)
-        match.frames += 1
         match.latest = hb
-        match.latest_t = t
-        match.dirty = True
-        if len(self.matches) > 1:
-            self._carried(match, t)
-        silence = match.silence
-        if silence is not None and silence.end is None:
-            self._resumed(match, t)
+        self._timing(match, t, hb is not prev)
         if hb is not prev:
             match.note(t, hb)
             match.clock(t, hb)
@@ -102,6 +129,129 @@ class HeartbeatWatch:
         self._duplicate(bus, match, t, hb)
         if hb is not prev:
             match.record_sample(t, hb, self.keep_samples, self.budget)
+
+    def _timing(self, match: BusMatch, t: float, changed: bool) -> None:
+        """One more heartbeat on the bus at ``t``: its cadence, silences, carriers."""
+        if match.frames:
+            gap = t - match.latest_t
+            if gap > match.timeout and match.judged and not match.lost:
+                self._silent(match, match.latest_t + match.timeout)
+            if gap >= 0.0:
+                match.interval(gap, changed, HEARTBEAT_TIMEOUT, DEDUPED_TIMEOUT)
+        match.frames += 1
+        match.latest_t = t
+        match.dirty = True
+        if len(self.matches) > 1:
+            self._carried(match, t)
+        silence = match.silence
+        if silence is not None and silence.end is None:
+            self._resumed(match, t)
+
+    # ------------------------------------------------------------------ layouts
+    def _decoded_2027(self, match: BusMatch, key: bytes) -> Heartbeat | None:
+        """The heartbeat in the bus's 2027 layout, with its latest information packet."""
+        layout = self.layouts[str(match.layout_name)]
+        if len(key) != layout.length:
+            return None
+        memo = (layout.name, key, id(match), match.info_seq)
+        hb = self._decoded_other.get(memo)
+        if hb is None:
+            hb = compose(decode_fields(key, layout.fields), match.info)
+            if len(self._decoded_other) >= HEARTBEAT_MEMO:
+                self._decoded_other.clear()
+            self._decoded_other[memo] = hb
+        return hb
+
+    def _switch(self, match: BusMatch, t: float, why: str) -> None:
+        """The bus shows a layout other than the default (``why``: fd or a packet)."""
+        for name, layout in self.layouts.items():
+            if why in layout.selected_when:
+                match.layout_name = name
+                what = "its heartbeat is CAN FD" if why == "fd" else "its system information packet"
+                self.emit(
+                    t,
+                    match.bus,
+                    "heartbeat_layout",
+                    "info",
+                    f"{match.bus} sends the {layout.status} 2027 heartbeat ({what}): match and "
+                    "clock come from the information packet",
+                    extra={"layout": name, "selected_by": why},
+                )
+                return
+
+    def _unknown(self, match: BusMatch, t: float, data: bytes, fd: bool) -> None:
+        """A heartbeat-id frame no layout reads: alive, counted, kept raw, never decoded."""
+        match.bad_frames += 1
+        match.unknown_frames += 1
+        match.unknown_raw = data
+        self._timing(match, t, False)
+        if match.unknown_frames == 1:
+            kind = "CAN FD frame" if fd else "frame"
+            self.emit(
+                t,
+                match.bus,
+                "heartbeat_layout_unknown",
+                "warning",
+                f"Heartbeat on {match.bus} is a {len(data)}-byte {kind}, a layout canwatch "
+                "does not know: its bytes are kept, nothing is decoded from them",
+                extra={"length": len(data), "fd": fd, "raw": data.hex()},
+            )
+
+    def info_frame(self, bus: BusState, t: float, arbitration_id: int, data: bytes) -> None:
+        """The controller's system information packet (2027 proposal) on ``bus``."""
+        packet = self.info_packet
+        if packet is None:
+            return
+        match = self._match(bus.name)
+        if len(data) != packet.length:
+            match.unknown_frames += 1
+            match.unknown_raw = bytes(data)
+            if match.unknown_frames == 1:
+                self.emit(
+                    t,
+                    bus.name,
+                    "heartbeat_layout_unknown",
+                    "warning",
+                    f"System information packet on {bus.name} has {len(data)} bytes, a "
+                    "layout canwatch does not know: nothing is decoded from it",
+                    extra={"length": len(data), "raw": bytes(data).hex()},
+                )
+            return
+        info = decode_system_info(arbitration_id, bytes(data), packet.fields)
+        match.info_frames += 1
+        match.info_t = t
+        if info != match.info:
+            match.info = info
+            match.info_seq += 1
+            match.dirty = True
+        if match.layout_name is None and self.layouts:
+            self._switch(match, t, packet.name)
+        expected = self.spec.bus_number(bus.name) if self.spec is not None else None
+        if expected is None:
+            return
+        if info.bus_number != expected and not match.crossed:
+            match.crossed = True
+            self.emit(
+                t,
+                bus.name,
+                "buses_crossed",
+                "critical",
+                f"The cable for bus {info.bus_number} is plugged into {bus.name}: the "
+                f"controller's bus {info.bus_number} information packet arrived there",
+                alarm_key=f"buses_crossed:{bus.name}",
+                extra={"bus_number": info.bus_number, "expected_bus_number": expected},
+            )
+        elif info.bus_number == expected and match.crossed:
+            match.crossed = False
+            self.alarms.clear(f"buses_crossed:{bus.name}")
+            self.emit(
+                t,
+                bus.name,
+                "buses_crossed_cleared",
+                "info",
+                f"{bus.name} carries its own bus {expected} again",
+                extra={"bus_number": info.bus_number, "expected_bus_number": expected},
+            )
 
     def advance(self, bus_name: str, now: float) -> None:
         """A bus's clock moved to ``now``: a heartbeat silent past its timeout is lost."""

@@ -7,7 +7,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from canwatch.decode.heartbeat import Heartbeat, heartbeat_utc
+from canwatch.decode.heartbeat import Heartbeat, SystemInfo, heartbeat_utc
 from canwatch.spec import SpecTables
 
 #: Heartbeat change points kept per monitor, all buses together (a full day of changes
@@ -138,6 +138,17 @@ class BusMatch:
     # still gets the match context of its own time stamp, not of the detection time
     changes: deque[tuple[float, Heartbeat]] = field(default_factory=lambda: deque(maxlen=512))
     dirty: bool = True
+    # the 2027 heartbeat (wpilib-docs PR 3341): the layout in force once the bus shows
+    # it (None: the default), and its system information packet
+    layout_name: str | None = None
+    info: SystemInfo | None = None
+    info_t: float = 0.0
+    info_frames: int = 0
+    info_seq: int = 0  # bumps when the packet's content changes
+    crossed: bool = False  # its bus number is another bus's (buses_crossed)
+    # heartbeat-id frames of a layout canwatch does not know: counted, the last kept raw
+    unknown_frames: int = 0
+    unknown_raw: bytes | None = None
 
     @property
     def judged(self) -> bool:
@@ -249,5 +260,8 @@ class BusMatch:
         age = max(0.0, now - self.latest_t)
         out["age_ms"] = round(age * 1000.0, 1)
         out["heartbeat_ok"] = age <= self.timeout and not self.lost
-        out["tournament_name"] = spec.tournament_name(self.latest.tournament_type)
+        if self.layout_name is None:
+            out["tournament_name"] = spec.tournament_name(self.latest.tournament_type)
+        else:  # the 2027 packet's tournament type is not decoded (heartbeat.json says why)
+            out["tournament_name"] = "Unknown (2027 heartbeat)"
         return out

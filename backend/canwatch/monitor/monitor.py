@@ -55,6 +55,7 @@ from canwatch.monitor.state import (
     INTERVAL_RING,
     SPECIAL_BROADCAST,
     SPECIAL_HEARTBEAT,
+    SPECIAL_INFO,
     SPECIAL_PENDING,
     BusState,
     DeviceState,
@@ -204,8 +205,10 @@ class Monitor:
             self.alarms,
             self.settings.keep_heartbeat_samples,
             self.sample_budget,
+            spec,
         )
         self.matches: dict[str, BusMatch] = self.heartbeats.matches
+        self._info_packet = spec.info_packets[0] if spec.info_packets else None
         self._nonconforming_seen: set[tuple[str, int]] = set()
         self._quirks_noted: set[tuple[int, int]] = set()
         self._roster_checked: set[str] = set()
@@ -374,7 +377,10 @@ class Monitor:
                 special = stats.special
                 if special == SPECIAL_HEARTBEAT:
                     if not remote:
-                        self.heartbeats.frame(bus, t, data)
+                        self.heartbeats.frame(bus, t, data, frame.is_fd)
+                elif special == SPECIAL_INFO:
+                    if not remote:
+                        self.heartbeats.info_frame(bus, t, arb, data)
                 elif special == SPECIAL_BROADCAST:
                     self._broadcast(bus, frame)  # type 0, manufacturer 0
                 elif not remote:
@@ -454,6 +460,8 @@ class Monitor:
                         return None
             if arb == HEARTBEAT_ID:
                 special = SPECIAL_HEARTBEAT
+            elif self._info_packet is not None and self._info_packet.matches(arb):
+                special = SPECIAL_INFO  # the controller's information packet (2027)
             if is_nonconforming(fields, self.spec):
                 self._nonconforming(bus.name, frame, fields)
         stats = IdStats(arb, frame.is_extended, fields, None, frame.timestamp)

@@ -20,6 +20,7 @@ INTERVAL_RING = 128  # recent inter-frame intervals kept per id for the median p
 SPECIAL_HEARTBEAT = 1
 SPECIAL_BROADCAST = 2
 SPECIAL_PENDING = 3
+SPECIAL_INFO = 4  # the controller's system information packet (2027 proposal)
 
 
 def _nothing_cached(data: bytes) -> int:

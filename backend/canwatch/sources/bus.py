@@ -246,6 +246,7 @@ class LiveBusSource(FrameSource):
             "interface": self.spec.interface,
             "channel": self.spec.channel,
             "bitrate": self.spec.bitrate,
+            "dropped_frames": self._socketcan.dropped if self._socketcan is not None else None,
         }
 
     async def _open_bus(self) -> can.BusABC:

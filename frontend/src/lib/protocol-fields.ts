@@ -75,7 +75,7 @@ const ALARM = ['key', 'kind', 'severity', 'since', 'bus', 'message', 'device', '
 const SOURCE = [
   'name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last_error', 'details',
 ] as const; // prettier-ignore
-const BUS_DETAILS = ['type', 'interface', 'channel', 'bitrate'] as const;
+const BUS_DETAILS = ['type', 'interface', 'channel', 'bitrate', 'dropped_frames'] as const;
 const SLCAN_DETAILS = [
   'type', 'channel', 'bitrate', 'adapter_errors', 'dropped_frames', 'timestamped',
 ] as const; // prettier-ignore

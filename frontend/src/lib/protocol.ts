@@ -256,6 +256,8 @@ export interface BusDetails {
   channel: string;
   /** The CAN bit rate asked for; null: the interface's own. */
   bitrate: number | null;
+  /** SocketCAN: frames the kernel dropped, canwatch's receive queue full; null elsewhere. */
+  dropped_frames: number | null;
 }
 
 /** canwatch's fast slcan reader (`slcanfast:`): the adapter's counters. */
