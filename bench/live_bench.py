@@ -60,6 +60,9 @@ If CANviz cannot be installed, this part says so and the rest still runs.
 
 Exit code 0 when it ran (targets missed are reported, not failed: a shared machine);
 ``--strict`` makes a missed target exit 1. ``--json FILE`` writes every figure.
+
+Why one long module (~1,100 lines): both parts drive the same client process, latency
+clock and result shapes, and print one comparison; it is one command of ``make bench``.
 """
 
 from __future__ import annotations

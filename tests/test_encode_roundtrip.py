@@ -18,10 +18,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from canwatch.decode.encode import PayloadOverflowError
 from canwatch.decode.signals import (
     DeviceSpec,
     FrameSpec,
-    PayloadOverflowError,
     SignalSpec,
     Value,
     builtin_frames_dir,

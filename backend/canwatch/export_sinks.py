@@ -23,6 +23,10 @@ column), never by their model or label, which may improve while the log goes on 
 SPARK's status frames tell its firmware): a device's series never split in two. The
 label at each moment is written beside it (wpilog ``.../Label`` and ``.../Model`` on
 change; csv ``label``). A DBC message of no FRC device (an 11-bit id) is keyed by its id.
+
+Why one long module (~700 lines): both sinks and the walk that feeds them share the
+device names, the signal decoder, the periodic values and the event queue above; kept
+together, the csv and the wpilog cannot drift apart (``tests/test_export_faithful.py``).
 """
 
 from __future__ import annotations
