@@ -86,6 +86,16 @@ EventKind = Literal[
     "bus_health_rx_dropped",
     "bus_health_unavailable",
     "bus_health_available",
+    # the 2027 heartbeat proposal (wpilib-docs PR 3341, canwatch.monitor.heartbeat)
+    "heartbeat_layout",
+    "heartbeat_layout_unknown",
+    "buses_crossed",
+    "buses_crossed_cleared",
+    # the NetworkTables publisher (--nt, canwatch.live.networktables)
+    "nt_connected",
+    "nt_lost",
+    "nt_restored",
+    "nt_failed",
 ]
 #: Every event kind the server emits (the monitor's, plus the server's own);
 #: ``GET /api/events?kind=`` accepts exactly these.
@@ -366,6 +376,11 @@ class BusDetails(_Model):
     interface: str = Field(description="the python-can interface, e.g. socketcan")
     channel: str = Field(description="e.g. can_s0, /dev/ttyACM0")
     bitrate: int | None = Field(description="the CAN bit rate asked for; null: the interface's")
+    dropped_frames: int | None = Field(
+        default=None,
+        description="SocketCAN: frames the kernel dropped because canwatch's receive queue "
+        "was full (SO_RXQ_OVFL); null on other interfaces",
+    )
 
 
 class SlcanDetails(_Model):
@@ -610,6 +625,18 @@ class ConnectionCounts(_Model):
     stalled: int = Field(description="responses aborted: their reader stopped reading")
 
 
+class NetworkTablesStatus(_Model):
+    """The NetworkTables publisher (``--nt``): where it publishes and how that goes."""
+
+    target: str = Field(description='what --nt named: "team 1234" or "host:port"')
+    status: Literal["connecting", "connected", "lost", "error", "stopped"]
+    server: str | None = Field(description="the server's address while connected")
+    topics: int = Field(description="topics published under /canwatch/")
+    updates: int = Field(description="values handed to NetworkTables since start")
+    events: int = Field(description="event texts published on /canwatch/events")
+    last_error: str | None
+
+
 class Health(_Model):
     status: Literal["ok"] = "ok"
     server: Literal["canwatch"] = "canwatch"
@@ -632,6 +659,9 @@ class Health(_Model):
     )
     devices_dropped: int = Field(
         default=0, description="devices not tracked: past 4,096 devices in all"
+    )
+    networktables: NetworkTablesStatus | None = Field(
+        default=None, description="the --nt publisher; null when off"
     )
 
 
