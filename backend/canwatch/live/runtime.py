@@ -34,6 +34,8 @@ from canwatch.config import Settings
 from canwatch.frame import Frame
 from canwatch.live.bus_health import BusHealthWatch
 from canwatch.live.delta import DeltaBuilder, FramesTick, FrameView, LiveClient, SerializedDelta
+from canwatch.live.networktables import NtPublisher
+from canwatch.monitor.busload import allow_bulk_counting
 from canwatch.monitor.events import Alarm
 from canwatch.monitor.factory import build_monitor, monitor_warnings
 from canwatch.monitor.monitor import Monitor
@@ -67,6 +69,9 @@ class LiveRuntime:
         """Raises :class:`~canwatch.monitor.factory.MonitorConfigError` (via
         :func:`build_monitor`) when no monitor is given and an input file is bad."""
         self.settings = settings
+        if settings.lean:
+            # exact bit counts frame by frame: numpy is never imported (BENCHMARKS.md)
+            allow_bulk_counting(False)
         self.monitor = (
             monitor if monitor is not None else build_monitor(settings, settings.event_history)
         )
@@ -99,6 +104,18 @@ class LiveRuntime:
         self.snapshot_builds = 0
         self.health = BusHealthWatch(settings, self.sources, self.monitor)
         self.delta = DeltaBuilder(self, self.health, settings.delta_hz)
+        target = settings.nt_target()
+        self.nt: NtPublisher | None = (
+            NtPublisher(
+                target,
+                self.monitor,
+                bus_state=self.bus_state,
+                log_now=self.log_now,
+                events=settings.nt_events,
+            )
+            if target is not None
+            else None
+        )
 
     # ------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -120,6 +137,8 @@ class LiveRuntime:
             )
         self._ticker = asyncio.create_task(self._tick_loop(), name="live-ticker")
         self.health.start()
+        if self.nt is not None:
+            self.nt.start()
 
     async def stop(self) -> None:
         """Close sources, flush the recording. Safe to call twice."""
@@ -130,6 +149,8 @@ class LiveRuntime:
         if tasks:
             await asyncio.gather(*tasks, return_exceptions=True)
         await self.health.stop()
+        if self.nt is not None:
+            self.nt.stop()
         self._ticker = None
         self._tasks.clear()
         for source in self.sources:
@@ -301,6 +322,11 @@ class LiveRuntime:
             frames = self.delta.collect_frames(any(c.view is not None for c in self.clients))
         for client in list(self.clients):
             client.on_tick(delta, frames)
+        if self.nt is not None:
+            try:
+                self.nt.tick()
+            except Exception:  # the driver dashboard's feed never stops the live view
+                logger.exception("NetworkTables publishing failed")
         return delta
 
     # ------------------------------------------------------------ views (REST + snapshot)

@@ -48,4 +48,9 @@ def health(request: Request, runtime: RuntimeDep) -> protocol.Health:
         connections=connections,
         ids_dropped=sum(b.ids_dropped for b in runtime.monitor.buses.values()),
         devices_dropped=runtime.monitor.devices_dropped,
+        networktables=(
+            protocol.NetworkTablesStatus.model_validate(runtime.nt.describe())
+            if runtime.nt is not None
+            else None
+        ),
     )
