@@ -79,11 +79,15 @@ def test_a_dropout_is_a_problem_of_its_match_only() -> None:
     assert q7["verdict"] == "Q7: no problems"
     [problem] = q8["problems"]
     assert problem["kinds"] == ["device_offline"]
-    assert problem["text"] == "SPARK MAX/Flex #4 went silent for 1.5 s at T-100 s teleop"
+    # back without its has-reset flag rising: it kept power, so it lost CAN
+    assert problem["text"] == "SPARK MAX/Flex #4 lost CAN for 1.5 s at T-100 s teleop"
     assert q8["verdict"] == f"Q8: 1 problem: {problem['text']}"
     assert q8["devices"][0]["outages"] == 1
     assert q8["devices"][0]["longest_outage_ms"] == pytest.approx(1500, abs=15)
-    assert q8["hints"] and q8["hints"][0].startswith("SPARK MAX/Flex #4: no power reading")
+    assert q8["hints"] == [
+        "SPARK MAX/Flex #4: it came back without a reset, so it kept power: check its CAN "
+        "wires and connectors"
+    ]
 
 
 def _log(tmp_path: Path) -> Path:
@@ -106,7 +110,7 @@ def test_analyze_prints_one_block_per_match_and_json_carries_matches(tmp_path: P
     cli = [sys.executable, "-m", "canwatch.cli", "analyze", str(log)]
     text = subprocess.run(cli, capture_output=True, text=True, check=True, cwd=ROOT).stdout
     assert "Matches (1)" in text
-    assert "  Q7: 1 problem: SPARK MAX/Flex #4 went silent for 1.5 s at T-100 s teleop" in text
+    assert "  Q7: 1 problem: SPARK MAX/Flex #4 lost CAN for 1.5 s at T-100 s teleop" in text
     assert "min battery" in text
     out = subprocess.run(
         [*cli, "--format", "json"], capture_output=True, text=True, check=True, cwd=ROOT

@@ -24,13 +24,14 @@ speed and in any batch sizes gives the same events.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from canwatch.monitor.events import SEVERITY_RANK, Event, Severity
 from canwatch.monitor.health_rules import FlagRule, FrameWatch, HealthRules, load_health_rules
 
 if TYPE_CHECKING:
+    from canwatch.decode.signals import FrameSpec
     from canwatch.monitor.monitor import Monitor
     from canwatch.monitor.roster import RosterEntry
     from canwatch.monitor.state import DeviceState, IdStats
@@ -41,6 +42,13 @@ CURRENT_RING = 256  # current samples kept per power channel (about 5 s at 20 ms
 GROUP_WINDOW = 0.25  # devices whose last frames are this close dropped together
 BROWNOUT_NEAR = 0.5  # a dropout this close to a brownout is told as the brownout
 BEFORE = 1.0  # a channel "carried current" in this long before its device's last frame
+
+
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    flags: FrameSpec | None
+    flag_mask: int
+    values: FrameSpec | None
 
 
 @dataclass(slots=True)
@@ -94,6 +102,9 @@ class HealthWatch:
         self.breakers: set[tuple[str, int]] = set()  # tripped now
         self.firmware: dict[str, dict[str, str]] = {}  # group -> device key -> version
         self.firmware_told: dict[str, frozenset[str]] = {}
+        # what to decode, per watched frame and the device's layout (its model's spec)
+        self._plans: dict[tuple[int, str | None], _Plan] = {}
+        self._flag_bits: dict[tuple[str, int], int] = {}
 
     # ------------------------------------------------------------------ wiring
     def watch_for(self, device_type: int, manufacturer: int, api: int) -> FrameWatch | None:
@@ -126,19 +137,31 @@ class HealthWatch:
         device = stats.device
         if device is None:
             return
-        m = self.monitor
-        spec = m.frame_specs.frame_for(
-            watch.device_type, watch.manufacturer, watch.api, device.layout or watch.model
-        ) or m.frame_specs.frame_for(watch.device_type, watch.manufacturer, watch.api, watch.model)
-        if spec is None:
+        plan = self._plans.get((id(watch), device.layout))
+        if plan is None:
+            m = self.monitor
+            spec = m.frame_specs.frame_for(
+                watch.device_type, watch.manufacturer, watch.api, device.layout or watch.model
+            ) or m.frame_specs.frame_for(
+                watch.device_type, watch.manufacturer, watch.api, watch.model
+            )
+            plan = self._plans[(id(watch), device.layout)] = (
+                self._plan(watch, spec) if spec is not None else _Plan(None, 0, None)
+            )
+        h = self.state(device)
+        if plan.flags is not None:
+            # flags only when one of their bits changed (or right after an outage: the
+            # reset flags then tell lost power from lost CAN)
+            bits = int.from_bytes(data, "little") & plan.flag_mask
+            key = (device.key, watch.api)
+            if self._flag_bits.get(key) != bits or h.returned:
+                self._flag_bits[key] = bits
+                self._flags(device, h, watch, plan.flags.decode(data), t)
+        if plan.values is None:
             return
-        try:
-            values = spec.decode(data)
-        except Exception:  # a payload shorter than the layout: nothing to judge
-            return
+        values = plan.values.decode(data)
         if not values:
             return
-        h = self.state(device)
         if watch.voltage is not None:
             v = values.get(watch.voltage)
             if isinstance(v, int | float) and not isinstance(v, bool):
@@ -150,8 +173,6 @@ class HealthWatch:
                 if ring is None:
                     ring = self.currents[(device.key, ch)] = deque(maxlen=CURRENT_RING)
                 ring.append((t, float(amps)))
-        if watch.flags:
-            self._flags(device, h, watch, values, t)
         if watch.identity is not None:
             serial = values.get(watch.identity)
             if isinstance(serial, int) and not isinstance(serial, bool):
@@ -163,6 +184,32 @@ class HealthWatch:
                 version = None
             if version is not None:
                 self._firmware(device, h, watch.firmware.group, version, t)
+
+    def _plan(self, watch: FrameWatch, spec: FrameSpec) -> _Plan:
+        """What to decode of this frame: the flag signals (checked against a bit mask
+        first) and the value signals (voltage, the roster's channels, serial, firmware),
+        each a frame spec of just those signals, so a 40-signal status frame costs two
+        small decodes, and only when its payload changed."""
+        by_name = {s.name: s for s in spec.signals}
+        flag_sigs = [by_name[r.signal] for r in watch.flags if r.signal in by_name]
+        mask = 0
+        if all(s.byte_order == "little_endian" for s in flag_sigs):
+            for s in flag_sigs:
+                mask |= ((1 << s.length) - 1) << s.start
+        else:
+            mask = (1 << 64 * 8) - 1  # not a plain LE bit set: always decode
+        roster = self.monitor.roster
+        wanted = {e.pdh_channel for e in roster.entries} if roster is not None else set()
+        names = [watch.voltage, watch.identity]
+        names += [sig for sig, ch in watch.currents if ch in wanted]
+        if watch.firmware is not None:
+            names += [n for n in by_name if "{" + n + "}" in watch.firmware.version]
+        value_sigs = tuple(by_name[n] for n in dict.fromkeys(names) if n and n in by_name)
+        return _Plan(
+            replace(spec, signals=tuple(flag_sigs)) if flag_sigs else None,
+            mask,
+            replace(spec, signals=value_sigs) if value_sigs else None,
+        )
 
     def _flags(
         self,
@@ -638,6 +685,11 @@ class HealthWatch:
     def device_online(self, device: DeviceState, t: float, gap: float) -> None:
         h = self.state(device)
         h.returned = True
+        # its next watched frames are judged even if their payload is the one from before
+        # the outage (the monitor hands over changed payloads only)
+        for stats in device.apis.values():
+            if stats.watch is not None and stats.device is device:
+                stats.prev_data, stats.last_data = stats.last_data, b""
         ev = h.offline_event
         if ev is not None:
             ev.fields["outage_ms"] = round(gap * 1000.0, 1)
