@@ -119,6 +119,7 @@ def test_analyze_prints_one_block_per_match_and_json_carries_matches(tmp_path: P
     [q7] = report["matches"]
     assert q7["match_number"] == 7 and q7["replay_number"] == 0
     assert 9.0 < q7["min_voltage"] < 12.7  # the PDH's battery under load
+    assert q7["min_voltage"] <= q7["battery_now"] < 12.8  # the log ends in Q7
     assert {"match_number", "match_type", "replay_number", "start", "end", "verdict"} <= set(q7)
     assert q7["problems"][0]["kinds"] == ["device_offline"]
 

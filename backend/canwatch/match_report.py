@@ -215,6 +215,14 @@ def verdict(name: str, problems: list[dict[str, Any]]) -> str:
     return f"{name}: {n} problem{'s' if n != 1 else ''}: {shown}{more}"
 
 
+def _battery_now(monitor: Monitor) -> float | None:
+    """The latest battery voltage any PDH / PDP reported (V)."""
+    readings = monitor.health.voltage.values()
+    if not readings:
+        return None
+    return round(max(readings)[1], 3)
+
+
 def match_report(monitor: Monitor, m: MatchRecord, practice_index: int) -> dict[str, Any]:
     events = [
         e for e in monitor.events.sorted_by_time() if m.start <= e.t and (e.t <= m.end or m.open)
@@ -246,6 +254,7 @@ def match_report(monitor: Monitor, m: MatchRecord, practice_index: int) -> dict[
         "modes": [{"t": t, "mode": mode} for t, mode in m.modes],
         "devices": _devices(events),
         "min_voltage": round(m.min_voltage, 3) if m.min_voltage is not None else None,
+        "battery_now": _battery_now(monitor) if m.open else None,
         "peak_bus_load": round(m.peak_bus_load, 4),
         "error_frames": m.error_frames,
         "hints": hints,

@@ -412,6 +412,9 @@ class MatchReport(_Model):
     modes: list[MatchMode] = Field(description="the mode timeline")
     devices: list[MatchDevice]
     min_voltage: float | None = Field(description="lowest battery voltage (PDH/PDP), V")
+    battery_now: float | None = Field(
+        default=None, description="the latest battery voltage, V (the live match only)"
+    )
     peak_bus_load: float = Field(description="0..1, the highest 1 s window")
     error_frames: int
     hints: list[str] = Field(description="root-cause hints of its dropouts")

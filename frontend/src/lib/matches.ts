@@ -50,6 +50,7 @@ export interface MatchReport {
   modes: { t: number; mode: string }[];
   devices: MatchDeviceStory[];
   min_voltage: number | null;
+  battery_now?: number | null;
   peak_bus_load: number;
   error_frames: number;
   hints: string[];

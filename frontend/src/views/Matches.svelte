@@ -56,6 +56,11 @@
         <p class="facts">
           <span>{modeTimeline(m)}</span>
           <span>{m.duration_s.toFixed(0)} s</span>
+          {#if m.live && m.battery_now != null}
+            <span class={TONE[voltsTone(m.battery_now)]} data-testid="match-battery-now">
+              battery now {voltsText(m.battery_now)}
+            </span>
+          {/if}
           <span class={TONE[voltsTone(m.min_voltage)]} data-testid="match-min-voltage">
             battery min {voltsText(m.min_voltage)}
           </span>
