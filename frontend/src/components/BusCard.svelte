@@ -16,14 +16,16 @@
     /** A robot heartbeat is on this bus (a second bus usually has none: said, not alarmed). */
     heartbeat?: boolean;
     stale?: boolean;
+    /** How a log time reads (a clock time, or a position in a replay). */
+    logTime?: (t: number) => string;
   }
 
-  let { bus, series, theme, clock = null, heartbeat = true, stale = false }: Props = $props();
+  let { bus, series, theme, clock = null, heartbeat = true, stale = false, logTime = formatLogTime }: Props = $props();
 
   // the worse of the frames' verdict and the OS controller's state
   const st = $derived(stale ? { tone: 'off', label: 'UNKNOWN' } : busHeadline(bus));
   const errorTotal = $derived(bus.errors.bus_error + bus.errors.bus_off + bus.errors.controller + bus.errors.other);
-  const ctrl = $derived(bus.controller ? controllerView(bus.controller, clock, formatLogTime, formatAge) : null);
+  const ctrl = $derived(bus.controller ? controllerView(bus.controller, clock, logTime, formatAge) : null);
   const threshold = $derived(bus.load_threshold ?? 0.8);
 </script>
 

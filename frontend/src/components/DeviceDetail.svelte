@@ -33,6 +33,8 @@
     flagged?: boolean;
     onAcknowledge?: () => void;
     onClose: () => void;
+    /** How a log time reads (a clock time, or a position in a replay). */
+    logTime?: (t: number) => string;
   }
 
   let {
@@ -44,6 +46,7 @@
     flagged = false,
     onAcknowledge,
     onClose,
+    logTime = formatLogTime,
   }: Props = $props();
   let closeButton: HTMLButtonElement | undefined = $state();
 
@@ -111,7 +114,7 @@
     <div><dt>Device number</dt><dd>{device.device_number}</dd></div>
     <div><dt>Frames</dt><dd>{formatCount(device.frames)} · {formatRate(deviceRate(device))}</dd></div>
     <div><dt>Bus share</dt><dd data-testid="device-load-share">{formatPercent(device.load_share)} <span class="muted">of {device.bus} bits</span></dd></div>
-    <div><dt>First seen</dt><dd>{device.first_seen === null ? 'never' : formatLogTime(device.first_seen)}</dd></div>
+    <div><dt>First seen</dt><dd>{device.first_seen === null ? 'never' : logTime(device.first_seen)}</dd></div>
     <div><dt>Last seen</dt><dd>{formatLastSeen(device, clock, stale)}{online || device.last_seen === null ? '' : ' ago'}</dd></div>
     <div><dt>Offline after</dt><dd>{device.offline_after_ms == null ? '—' : `${formatAge(device.offline_after_ms)} silent`}</dd></div>
     <div><dt>Outages</dt><dd>{device.outages} <span class="muted">since start (longest {formatAge(device.longest_outage_ms)})</span></dd></div>

@@ -71,8 +71,9 @@ describe('formatLastSeen (on the bus clock)', () => {
     expect(formatLastSeen(device({ status: 'offline', last_seen: T0 - 12 }), T0)).toBe('12 s');
     expect(formatLastSeen(device({ last_seen: null }), T0)).toBe('never');
   });
-  it('stale data shows the age, not "< 500 ms": nothing is known to be online', () => {
-    expect(formatLastSeen(device({ last_seen: T0 - 35 }), T0, true)).toBe('35 s');
+  it('stale data: an online device\'s age is unknown, an offline one keeps its age', () => {
+    expect(formatLastSeen(device({ last_seen: T0 - 0.2 }), T0, true)).toBe('—');
+    expect(formatLastSeen(device({ status: 'offline', last_seen: T0 - 35 }), T0, true)).toBe('35 s');
   });
   it('prefers the server label; an offline device reads 0/s', () => {
     expect(displayName(device({ label: 'SPARK MAX #2' }))).toBe('SPARK MAX #2');

@@ -66,7 +66,9 @@ export function formatLastSeen(
   if (d.last_seen === null) return 'never';
   const age = lastSeenAgeMs(d, clock);
   if (age === null) return '—';
-  if (d.status === 'online' && !stale) {
+  // old data: an online device's age is not known (it was fresh when the data stopped)
+  if (d.status === 'online' && stale) return '—';
+  if (d.status === 'online') {
     const threshold = d.offline_after_ms ?? null;
     if (threshold !== null && threshold > 0) return `< ${formatAge(threshold)}`;
     if (age < 1500) return '< 1 s';

@@ -33,6 +33,7 @@
           clock={telemetry.busNow(bus.name)}
           heartbeat={telemetry.match.has(bus.name)}
           stale={app.live.stale}
+          logTime={app.logTime}
         />
       {/each}
     </div>

@@ -1,6 +1,6 @@
 <!-- Device tables per bus, filter bar and the detail panel of the selected device. -->
 <script lang="ts">
-  import { untrack } from 'svelte';
+  import { tick, untrack } from 'svelte';
   import DeviceDetail from '../components/DeviceDetail.svelte';
   import DeviceTable from '../components/DeviceTable.svelte';
   import {
@@ -40,6 +40,7 @@
   });
 
   let returnScroll = 0;
+  let detailWrap: HTMLDivElement | undefined = $state();
   const inPlace = () => typeof window !== 'undefined' && window.matchMedia?.('(max-width: 1099px)').matches;
 
   function open(key: string) {
@@ -47,7 +48,8 @@
     returnFocusTo = document.activeElement as HTMLElement | null;
     if (selectedKey === null) returnScroll = window.scrollY;
     selectedKey = key;
-    if (inPlace()) window.scrollTo(0, 0);
+    // in place of the list: bring the detail's top just under the sticky header
+    if (inPlace()) void tick().then(() => detailWrap?.scrollIntoView({ block: 'start' }));
   }
 
   function close() {
@@ -129,7 +131,7 @@
   </div>
 
   {#if selected}
-    <div class="detail-wrap">
+    <div class="detail-wrap" bind:this={detailWrap}>
       <DeviceDetail
         device={selected}
         {payloads}
@@ -139,6 +141,7 @@
         flagged={problems.devices.has(selected.key)}
         onAcknowledge={() => problems.acknowledgeDevice(selected.key)}
         onClose={close}
+        logTime={app.logTime}
       />
     </div>
   {/if}
@@ -160,6 +163,7 @@
   .n { color: var(--muted); font-weight: 500; min-width: 2ch; display: inline-block; }
   .detail-wrap {
     min-width: 0;
+    scroll-margin-top: calc(var(--header-h, 0px) + 8px);
   }
   /* Phone / small tablet: the detail takes the list's place in the page (one page
      scroll, the sticky header with the verdict stays in sight); Close brings the list

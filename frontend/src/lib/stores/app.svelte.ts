@@ -8,7 +8,9 @@ import { getContext, setContext } from 'svelte';
 import type { Event, ServerMessage } from '../protocol';
 import { createBatcher, type Batcher } from '../batch';
 import { loadBusHistory } from '../bus-history';
+import { formatLogTime } from '../format';
 import { freshestMatch } from '../match';
+import { formatReplayTime, replayOf } from '../replay';
 import { staleness, type Staleness } from '../staleness';
 import { beep } from '../sound';
 import { WsClient, type WebSocketFactory } from '../ws-client';
@@ -85,6 +87,17 @@ export class App {
       nowMs: this.clock.now,
     }),
   );
+
+  /**
+   * How a log time reads everywhere: the time of day of the log's clock, or, in a
+   * replay, the position in the log ("1:23.4, loop 2"; lib/replay).
+   */
+  readonly logTime: (t: number) => string = $derived.by(() => {
+    const r = replayOf(this.telemetry.sources);
+    const passStart = this.telemetry.replayPassStart;
+    if (!r || passStart === null) return formatLogTime;
+    return (t: number) => formatReplayTime(t, passStart, r.details);
+  });
 
   private readonly fetchFn: (input: string, init?: RequestInit) => Promise<Response>;
   private historyFor: string | null = null;
