@@ -52,10 +52,14 @@ test.describe('desktop 1280x800', () => {
     await expect(page.getByTestId('alarm-banner')).toHaveCount(0);
   });
 
-  test('the frames view shows live ids after subscribing', async ({ page, dashboard }) => {
+  test('the frames view shows live ids after subscribing, with their id and bytes', async ({ page, dashboard }) => {
     await dashboard.open('frames');
-    await expect(page.locator('[data-testid="frames-row"][data-id="16848960"]')).toBeVisible(); // 0x01011840
-    await expect(page.getByTestId('frames-row').first()).toBeVisible();
+    const heartbeat = page.locator('[data-testid="frames-row"][data-id="16848960"]'); // 0x01011840
+    await expect(heartbeat).toBeVisible();
+    await expect(heartbeat.locator('.c-id')).toHaveText('0x01011840');
+    await expect(heartbeat.locator('.c-data')).toHaveText(/^([0-9A-F]{2}){8}$/);
+    const pdh = page.locator(`[data-testid="frames-row"][data-id="${0x08051901}"]`); // PDH status 4
+    await expect(pdh.locator('.c-data')).toHaveText('2616000014000000');
   });
 
   test('the buses view draws the load chart', async ({ page, dashboard }) => {
