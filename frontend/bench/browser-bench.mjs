@@ -424,8 +424,9 @@ const firstNumber = (text) => Number((/\d+/.exec(text.replace(/[,\s]/g, '')) ?? 
 
 /**
  * Wheel up and down the device list until `untilMs` (performance.now of this process).
- * The scroll position is read back only every tenth notch: each read is a CDP call,
- * a task on the very main thread being measured.
+ * The list is windowed on the page's own scroll (one scroll, no scroll box inside the
+ * page), so the position read back is the page's. It is read only every tenth notch:
+ * each read is a CDP call, a task on the very main thread being measured.
  * @param {import('@playwright/test').Page} page
  * @param {number} untilMs
  */
@@ -434,7 +435,11 @@ async function scrollDevices(page, untilMs) {
   const box = await list.boundingBox();
   if (!box) throw new Error('devices-scroll: no device list on the page');
   await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
-  const read = () => list.evaluate((el) => ({ top: el.scrollTop, max: el.scrollHeight - el.clientHeight }));
+  const read = () =>
+    page.evaluate(() => {
+      const el = /** @type {Element} */ (document.scrollingElement);
+      return { top: el.scrollTop, max: el.scrollHeight - window.innerHeight };
+    });
   const step = 180; // about four rows per notch, like a mouse wheel
   let { top: pos, max } = await read();
   let dir = 1;
