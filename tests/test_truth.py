@@ -152,7 +152,11 @@ def robot_log(path: Path) -> None:
         for f in periodic(HEARTBEAT, T0, T0 + 3, 0.020, bus="can_s0")
     ]
     spark = periodic(SPARK, T0 + 0.005, T0 + 3, 0.010, bytes(range(8)), bus="can_s0")
-    second_bus = periodic(frc_id(2, 5, 0x2E0, 9), T0, T0 + 3, 0.010, bus="can_s1")
+    second_bus = [  # SPARK 9 silent from 1.5 s to 2.5 s: a device_offline event
+        f
+        for f in periodic(frc_id(2, 5, 0x2E0, 9), T0, T0 + 3, 0.010, bus="can_s1")
+        if not T0 + 1.5 <= f.timestamp < T0 + 2.5
+    ]
     errors = [ctrl(T0 + 1.0, 0x08, tec=100)]
     errors[0].bus = "can_s1"
     path.write_text("".join(format_line(f) for f in merged(hb, spark, second_bus, errors)))
@@ -175,6 +179,8 @@ async def test_rest_and_ws_messages_carry_the_new_fields(tmp_path: Path) -> None
 
         events = (await client.get("/api/events")).json()
         assert events and all(e["t_utc"] == iso_utc(e["t"]) for e in events)
+        offline = [e for e in events if e["kind"] == "device_offline"]
+        assert offline and offline[0]["last_seen_utc"] == iso_utc(offline[0]["last_seen"])
         frames = (await client.get("/api/frames", params={"limit": 5})).json()
         assert all(f["t_utc"] == iso_utc(f["t"]) and f["id_hex"].startswith("0x") for f in frames)
         match = (await client.get("/api/match")).json()

@@ -11,10 +11,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from canwatch.timefmt import iso_utc
+from canwatch.timefmt import hex_id, iso_utc
 
 Severity = Literal["critical", "warning", "info"]
 SEVERITY_RANK: dict[str, int] = {"critical": 0, "warning": 1, "info": 2}
+#: Kind-specific event fields that are log times: each also goes out as ``<name>_utc``.
+_TIME_FIELDS = ("last_seen", "last_heartbeat", "first_seen")
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +94,14 @@ class Event:
             "match": self.match.to_dict() if self.match else None,
         }
         out.update(self.fields)
+        # kind-specific times and ids in script-friendly forms too (docs/protocol.md)
+        for name in _TIME_FIELDS:
+            value = self.fields.get(name)
+            if isinstance(value, float | int) and not isinstance(value, bool):
+                out[f"{name}_utc"] = iso_utc(float(value))
+        arb = self.fields.get("arbitration_id")
+        if isinstance(arb, int) and not isinstance(arb, bool):
+            out["arbitration_id_hex"] = hex_id(arb, arb > 0x7FF)
         return out
 
 
