@@ -654,6 +654,8 @@ def clear_memo() -> None:
     _headers.clear()
 
 
+_ERR_BUSOFF = 0x040  # the bus-off class bit of a SocketCAN error frame (decode/errors.py)
+
 # ---------------------------------------------------------------- load windows
 @dataclass(frozen=True, slots=True)
 class LoadWindow:
@@ -751,9 +753,15 @@ class BusLoadMeter:
         return closed
 
     def add_frame(self, frame: Frame) -> list[LoadWindow]:
-        """:meth:`add` with the frame's own timestamp and :func:`frame_bits`."""
+        """:meth:`add` with the frame's own timestamp and :func:`frame_bits`; an error
+        frame is marked in its window (the monitor does the same in its hot path)."""
         nominal, data = frame_bits(frame)
-        return self.add(frame.timestamp, nominal, data)
+        closed = self.add(frame.timestamp, nominal, data)
+        if frame.is_error:
+            self.error_frames += 1
+            if frame.arbitration_id & _ERR_BUSOFF:
+                self.bus_off = True
+        return closed
 
     def advance(self, now: float) -> list[LoadWindow]:
         """Close the windows that ended at or before log time ``now``.
