@@ -656,6 +656,7 @@ def clear_memo() -> None:
 
 _ERR_BUSOFF = 0x040  # the bus-off class bit of a SocketCAN error frame (decode/errors.py)
 
+
 # ---------------------------------------------------------------- load windows
 @dataclass(frozen=True, slots=True)
 class LoadWindow:
