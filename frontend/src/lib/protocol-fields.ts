@@ -28,6 +28,8 @@ import type {
   ReplayDetails,
   Source,
 } from './protocol';
+import type { BusLoadHistory } from './bus-history';
+import type { RecordingInfo } from './recordings';
 
 type Exactly<T, L extends readonly PropertyKey[]> = [Exclude<keyof T, L[number]>] extends [never]
   ? [Exclude<L[number], keyof T>] extends [never]
@@ -63,6 +65,9 @@ const BUS_CONTROLLER = [
   'state', 'since', 'since_utc', 'reason', 'meaning', 'tec', 'rec', 'source',
 ] as const; // prettier-ignore
 const LOAD_WINDOW = ['t', 't_utc', 'utilization', 'frames', 'error_frames', 'bus_off'] as const;
+/** REST-only objects the dashboard reads (lib/bus-history, lib/recordings). */
+const BUS_LOAD_HISTORY = ['bus', 'interval_s', 'windows', 'dropped'] as const;
+const RECORDING = ['name', 'size', 'frames', 'active', 'error'] as const;
 const BUS = [
   'name', 'frames', 'error_frames', 'frames_per_s', 'utilization', 'utilization_peak', 'bitrate',
   'errors', 'state', 'health', 'controller', 'load_threshold', 'window',
@@ -105,6 +110,8 @@ check<Exactly<DriverStationCounters, typeof DRIVER_STATION>>();
 check<Exactly<BusHealth, typeof BUS_HEALTH>>();
 check<Exactly<BusController, typeof BUS_CONTROLLER>>();
 check<Exactly<LoadWindow, typeof LOAD_WINDOW>>();
+check<Exactly<BusLoadHistory, typeof BUS_LOAD_HISTORY>>();
+check<Exactly<RecordingInfo, typeof RECORDING>>();
 check<Exactly<Bus, typeof BUS>>();
 check<Exactly<ReplayDetails, typeof REPLAY_DETAILS>>();
 check<Exactly<Match, typeof MATCH>>();
@@ -130,6 +137,8 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   BusHealth: BUS_HEALTH,
   BusController: BUS_CONTROLLER,
   LoadWindow: LOAD_WINDOW,
+  BusLoadHistory: BUS_LOAD_HISTORY,
+  Recording: RECORDING,
   Bus: BUS,
   ReplayDetails: REPLAY_DETAILS,
   Match: MATCH,
