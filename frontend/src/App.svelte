@@ -41,8 +41,13 @@
     window.addEventListener('pointerdown', unlock, { once: true });
     window.addEventListener('keydown', unlock, { once: true });
     // Sticky side panels sit below the sticky header, whose height varies (banner, phone).
+    // Setting a custom property on <html> restyles the whole page: only when it changed.
+    let headerH = -1;
     const ro = new ResizeObserver(() => {
-      document.documentElement.style.setProperty('--header-h', `${header?.offsetHeight ?? 0}px`);
+      const h = header?.offsetHeight ?? 0;
+      if (h === headerH) return;
+      headerH = h;
+      document.documentElement.style.setProperty('--header-h', `${h}px`);
     });
     if (header) ro.observe(header);
     return () => {

@@ -79,7 +79,9 @@
 <style>
   .verdict {
     display: grid;
-    grid-template-columns: minmax(0, auto) minmax(0, 1fr) auto;
+    /* a fixed first column: the worst line changing every second must not move the chips
+       (nor change the sticky header's height, which every sticky element depends on) */
+    grid-template-columns: minmax(18rem, 30rem) minmax(0, 1fr) auto;
     align-items: center;
     gap: 8px 16px;
     padding: 8px 16px;
@@ -119,6 +121,11 @@
     font-weight: 700;
     max-width: 60ch;
     overflow-wrap: anywhere;
+    display: -webkit-box;
+    -webkit-box-orient: vertical;
+    -webkit-line-clamp: 2;
+    line-clamp: 2;
+    overflow: hidden;
   }
   .badges { display: flex; flex-wrap: wrap; gap: 6px; justify-content: flex-end; }
   .tag {
@@ -188,7 +195,7 @@
   .batt.tone-crit { color: var(--crit); }
   .mini.stale .time, .mini.stale .batt { color: var(--muted); }
   @media (max-width: 1100px) {
-    .verdict:not(.compact) { grid-template-columns: minmax(0, auto) minmax(0, 1fr); }
+    .verdict:not(.compact) { grid-template-columns: minmax(16rem, 26rem) minmax(0, 1fr); }
     .verdict:not(.compact) .badges { grid-column: 1 / -1; justify-content: flex-start; }
   }
 </style>
