@@ -41,6 +41,18 @@ export interface ReplayBadge {
   title: string;
 }
 
+/** The built-in demo robot is not a robot either: a DEMO badge, never "live". */
+export function demoBadge(sources: readonly Source[]): ReplayBadge | null {
+  const demo = sources.find((s) => s.kind === 'demo');
+  if (!demo) return null;
+  return {
+    label: 'DEMO',
+    file: 'simulated robot',
+    detail: demo.status === 'active' ? 'not a real robot' : demo.status,
+    title: 'The built-in demo robot (canwatch demo / serve --demo): nothing on screen is a real robot',
+  };
+}
+
 export function replayBadge(r: ReplayState): ReplayBadge {
   const d = r.details;
   const ended = r.status === 'stopped' || r.status === 'error';

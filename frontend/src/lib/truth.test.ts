@@ -13,7 +13,7 @@ import {
   troubleSummary,
   type ProblemInput,
 } from './problems';
-import { formatPosition, formatReplayTime, passStartOf, replayBadge, replayOf } from './replay';
+import { demoBadge, formatPosition, formatReplayTime, passStartOf, replayBadge, replayOf } from './replay';
 import { reconnectMessage, STALE_AFTER_MS, staleness } from './staleness';
 import { busChips, verdict } from './verdict';
 import type { DeviceRef, ReplayDetails } from './protocol';
@@ -165,6 +165,8 @@ describe('replay', () => {
     expect(replayBadge(r!)).toMatchObject({ label: 'REPLAY', file: 'q42.log', detail: '×5 · 1:23.4 / 2:30.0 · loop 2' });
     expect(replayBadge({ details: { ...d, loop: false, speed: 1 }, status: 'stopped' }).label).toBe('REPLAY ENDED');
     expect(replayOf([{ ...src, kind: 'socketcan', details: null }])).toBeNull();
+    expect(demoBadge([{ ...src, kind: 'demo', details: null }])).toMatchObject({ label: 'DEMO', detail: 'not a real robot' });
+    expect(demoBadge([{ ...src, kind: 'socketcan', details: null }])).toBeNull();
   });
   it('event times are positions in the log, by pass', () => {
     expect(formatPosition(83.44)).toBe('1:23.4');

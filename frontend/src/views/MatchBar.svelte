@@ -45,7 +45,7 @@
     if (!age) return telemetry.ready ? 'no heartbeat seen' : 'waiting for server';
     // Say plainly when the number is the browser's guess, and since when.
     if (age.estimated || conn.state !== 'open') return `est., no update ${formatAge(age.sinceMsgMs)}`;
-    return replay ? 'replay' : 'live';
+    return replay ? 'replay' : telemetry.sources.some((s) => s.kind === 'demo') ? 'demo' : 'live';
   });
 
   // The clock re-renders this 10x a second; the date only changes when a heartbeat does.

@@ -5,7 +5,7 @@
   import { formatMatchTime, modeLabel } from '../lib/format';
   import { freshestMatch } from '../lib/match';
   import { recordingLine } from '../lib/recordings';
-  import { replayBadge, replayOf } from '../lib/replay';
+  import { demoBadge, replayBadge, replayOf } from '../lib/replay';
   import { useApp } from '../lib/stores/app.svelte';
   import { busChips, verdict } from '../lib/verdict';
 
@@ -26,7 +26,7 @@
   const chips = $derived(busChips(telemetry.buses.values(), telemetry.devices.values(), heartbeatBuses, problems.open, live.stale));
   const replay = $derived.by(() => {
     const r = replayOf(telemetry.sources);
-    return r ? replayBadge(r) : null;
+    return r ? replayBadge(r) : demoBadge(telemetry.sources);
   });
   const shown = $derived(freshestMatch(telemetry.match.values()));
   const battery = $derived(batteryVoltage(telemetry.devices.values()));
