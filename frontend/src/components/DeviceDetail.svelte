@@ -134,7 +134,8 @@
             <span class="mono id" title="api id (class {api.api_class}, index {api.api_index})">{formatApiId(api.api_id)}</span>
             <span class="mono muted" data-testid="api-arbitration-id" title="arbitration id">{formatId(api.arbitration_id, true)}</span>
             <span data-testid="api-rate">{formatRate(online ? api.rate_hz : 0)}</span>
-            <span>period {formatPeriod(api.period_ms)}{#if api.expected_period_ms != null}<span class="muted"> (spec {formatPeriod(api.expected_period_ms)})</span>{/if}</span>
+            <span>period {formatPeriod(api.period_ms)}</span>
+            {#if api.expected_period_ms != null}<span class="muted">spec {formatPeriod(api.expected_period_ms)}</span>{/if}
             <span title="share of the bus's bits on the wire">{formatPercent(api.load_share)} of bus</span>
             <span class="muted">{formatCount(api.frames)} frames{online ? '' : ` · last ${ago(api.last_t)}`}</span>
           </div>
@@ -200,7 +201,7 @@
   .signals {
     margin: 0;
     display: grid;
-    grid-template-columns: repeat(auto-fill, minmax(min(100%, 20ch), 1fr));
+    grid-template-columns: repeat(auto-fill, minmax(min(100%, 15ch), 1fr));
     gap: 6px 12px;
   }
   .signals dt {

@@ -18,7 +18,7 @@ describe('DeviceDetail', () => {
     expect(screen.getByTestId('device-load-share')).toHaveTextContent('12.3 % of can_s0 bits');
     const [first, second] = screen.getAllByTestId('device-api');
     expect(within(first!).getByText('10.0 % of bus')).toBeInTheDocument();
-    expect(first).toHaveTextContent('(spec 20.0 ms)');
+    expect(first).toHaveTextContent('spec 20.0 ms');
     expect(within(second!).getByText('2.3 % of bus')).toBeInTheDocument();
     expect(second).not.toHaveTextContent('spec');
   });
