@@ -115,6 +115,14 @@ test.describe('desktop 1280x800', () => {
     await shot(page, 'desktop-devices-detail');
   });
 
+  test("a fresh page's load chart starts with the server's history", async ({ page, dashboard }) => {
+    await dashboard.open('buses');
+    const figure = page.locator(`[data-testid="bus-chart-figure"]`).first();
+    // the first points the chart shows are the server's last minutes, not one delta's
+    await expect.poll(async () => Number(await figure.getAttribute('data-points')), { timeout: 15_000 }).toBeGreaterThan(0);
+    expect(Number(await figure.getAttribute('data-points'))).toBeGreaterThanOrEqual(10);
+  });
+
   test('recordings: start and stop from the dashboard, then the list with downloads', async ({ page, dashboard }) => {
     await dashboard.open('alarms');
     await page.getByTestId('settings-menu').click();
@@ -178,6 +186,40 @@ test.describe('a 1.5 s dropout stays a problem', () => {
     await expect(page.getByTestId('alarm-banner')).toHaveCount(0);
     await expect(page.getByTestId('verdict-headline')).toHaveText('CAN OK');
     await expect(row).toHaveAttribute('data-flagged', 'false');
+  });
+});
+
+test.describe('a server that needs its token', () => {
+  test.use({ viewport: { width: 1280, height: 800 } });
+  let server: Backend;
+  test.beforeAll(async () => {
+    const log = writeLog(LOG_DIR, 'e2e-token.log', { durationS: 120 });
+    server = await startBackend({
+      log,
+      logDir: LOG_DIR,
+      outName: 'backend-token.log',
+      recordDir: path.join(LOG_DIR, 'recordings-token'),
+      extraArgs: ['--token', 'pit-crew-42'],
+    });
+  });
+  test.afterAll(async () => server?.stop());
+
+  test('Start asks for the token, a wrong one is refused, the right one records', async ({ page }) => {
+    await openAt(page, server.url, 'alarms');
+    await page.getByTestId('settings-menu').click();
+    await page.getByTestId('recordings-open').click();
+    const dialog = page.getByTestId('recordings-dialog');
+    await dialog.getByTestId('recording-start').click();
+    await expect(dialog.getByTestId('recording-token')).toBeVisible();
+    await dialog.getByTestId('recording-token').fill('wrong');
+    await dialog.getByTestId('recording-token-submit').click();
+    await expect(dialog.getByTestId('recording-error')).toHaveText('wrong token');
+    await dialog.getByTestId('recording-token').fill('pit-crew-42');
+    await dialog.getByTestId('recording-token-submit').click();
+    await expect(dialog.getByTestId('recording-current')).toContainText('● Recording', { timeout: 15_000 });
+    await shot(page, 'desktop-recording-token');
+    await dialog.getByTestId('recording-stop').click(); // the token is kept for this tab
+    await expect(dialog.getByTestId('recording-current')).toHaveText('Not recording', { timeout: 15_000 });
   });
 });
 

@@ -218,7 +218,7 @@
   });
 </script>
 
-<figure class="wrap">
+<figure class="wrap" data-testid="bus-chart-figure" data-points={series?.t.length ?? 0}>
   <div class="chart" bind:this={host} data-testid="bus-chart" role="img" aria-label={label}></div>
   <figcaption class="latest" data-testid="chart-latest">
     {#if latest}
