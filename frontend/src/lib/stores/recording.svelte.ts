@@ -44,9 +44,13 @@ export class RecordingStore {
   start(): void {
     if (this.timer) return;
     void this.refresh();
+    // every POLL_MS; every second while a recording grows (its size and frames on screen)
+    let ticks = 0;
     this.timer = setInterval(() => {
-      if (typeof document === 'undefined' || document.visibilityState !== 'hidden') void this.refresh();
-    }, POLL_MS);
+      ticks += 1;
+      const due = this.current !== null || ticks % Math.round(POLL_MS / 1000) === 0;
+      if (due && (typeof document === 'undefined' || document.visibilityState !== 'hidden')) void this.refresh();
+    }, 1000);
   }
 
   stop(): void {
