@@ -129,7 +129,12 @@ def test_csv_heartbeat_samples_and_decoded_signals(robot_log: Path, tmp_path: Pa
     out = tmp_path / "robot.csv"
     stats = export_log(robot_log, "csv", out)
     signals_path = tmp_path / "robot_signals.csv"
-    assert stats.outputs == [out, signals_path]
+    assert set(stats.outputs) == {
+        out,
+        signals_path,
+        tmp_path / "robot_events.csv",
+        tmp_path / "robot_periodic.csv",
+    }
     rows = read_csv(out)
     assert list(rows[0]) == list(HEARTBEAT_COLUMNS)
     monitor = analyzed(robot_log)
@@ -147,14 +152,16 @@ def test_csv_heartbeat_samples_and_decoded_signals(robot_log: Path, tmp_path: Pa
     ch0 = [r for r in sig if r["signal"] == "channel_0_current" and r["bus"] == "can0"]
     assert [(float(r["value"]), r["unit"]) for r in ch0] == [(0.0, "A"), (12.5, "A")]
     assert float(ch0[1]["t"]) == pytest.approx(T0 + 2.0)
-    assert ch0[0]["device"].endswith(" 0") and ch0[0]["frame"] == "status_1"
+    assert ch0[0]["device"] == "can0/8/4/0" and ch0[0]["label"].endswith(" 0")
+    assert ch0[0]["frame"] == "status_1"
     assert any(r["bus"] == "can1" for r in sig)  # the REV PDH on can1 decodes too
     assert stats.signal_values == len(sig)
 
 
 def test_csv_without_signals(robot_log: Path, tmp_path: Path) -> None:
     stats = export_log(robot_log, "csv", tmp_path / "hb.csv", signals=False)
-    assert stats.outputs == [tmp_path / "hb.csv"] and stats.signal_values == 0
+    assert stats.signal_values == 0
+    assert tmp_path / "hb_signals.csv" not in stats.outputs and tmp_path / "hb.csv" in stats.outputs
 
 
 # ------------------------------------------------------------------------ wpilog
@@ -349,7 +356,7 @@ def test_signals_csv_beside_follows_the_overwrite_rule(robot_log: Path, tmp_path
     with pytest.raises(ExportError, match=r"r_signals\.csv: already exists"):
         export_log(robot_log, "csv", out)
     stats = export_log(robot_log, "csv", out, overwrite=True, signals=False)
-    assert stats.outputs == [out]
+    assert out in stats.outputs and tmp_path / "r_signals.csv" not in stats.outputs
     assert not (tmp_path / "r_signals.csv").exists()  # the stale one went with it
 
 
