@@ -231,53 +231,25 @@ async def test_token_required_is_reported(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------- replay details
-async def test_replay_details_say_file_speed_position_length_and_loop(tmp_path: Path) -> None:
+async def test_replay_position_starts_again_with_each_pass(tmp_path: Path) -> None:
+    """The dashboard places a replay's events by ``t - position_s`` (the pass's start):
+    position_s must be within the pass, growing, and start again with the next one
+    (the details themselves: tests/test_sources.py, lane i14)."""
+    import asyncio
+
     log = tmp_path / "match.log"
     robot_log(log)
     source = ReplaySource(log, speed=10, loop=True)  # paced: many batches per pass
-    details = source.describe()["details"]
-    assert details == {
-        "kind": "replay",
-        "file": "match.log",
-        "speed": 10.0,
-        "loop": True,
-        "loop_number": 1,
-        "position_s": 0.0,
-        "length_s": 2.995,  # from the file's first and last lines, before reading it
-    }
     seen: list[dict[str, Any]] = []
 
     def sink(batch: Any) -> None:
-        seen.append(dict(source.describe()["details"]))  # type: ignore[arg-type]
-
-    import asyncio
+        seen.append(dict(source.details()))
 
     task = asyncio.create_task(source.run(sink))
     await wait_until(lambda: source.passes >= 2 and bool(seen), 20.0)
     task.cancel()
     await asyncio.gather(task, return_exceptions=True)
-    numbers = [d["loop_number"] for d in seen]
-    assert numbers[0] == 1 and max(numbers) >= 3
     first_pass = [d["position_s"] for d in seen if d["loop_number"] == 1]
     assert first_pass == sorted(first_pass) and first_pass[-1] <= 2.995
     second = [d["position_s"] for d in seen if d["loop_number"] == 2]
-    assert second[0] < 1.0  # the position starts again with the pass
-
-
-async def test_replay_length_of_a_non_candump_log_is_known_after_the_first_pass(
-    tmp_path: Path,
-) -> None:
-    import can
-
-    log = tmp_path / "match.asc"
-    with can.ASCWriter(str(log)) as writer:
-        for n in range(100):
-            writer.on_message_received(
-                can.Message(timestamp=T0 + n * 0.01, arbitration_id=SPARK, data=bytes(8))
-            )
-    source = ReplaySource(log, speed=0)
-    assert source.describe()["details"]["length_s"] is None  # type: ignore[index]
-    await source.run(lambda batch: None)
-    details: Any = source.describe()["details"]
-    assert details["length_s"] == 0.99 and details["loop_number"] == 1
-    assert details["position_s"] == 0.99
+    assert second and second[0] < 1.0  # the position starts again with the pass

@@ -7,7 +7,6 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import socket
 import sys
@@ -219,11 +218,12 @@ def read_summary(stats: LogReadStats) -> dict[str, object]:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     from canwatch.pipeline import Pipeline
-    from canwatch.report import analyze_report
+    from canwatch.report import analyze_report, write_report_json
     from canwatch.report_text import render_text
     from canwatch.sources.readers import LogOpenError, open_log
 
     monitor = _monitor(args)
+    monitor.events.track_changes = False  # the report lists the history; nobody drains
     try:
         reader = open_log(args.log, default_bus=args.default_bus)
     except LogOpenError as exc:
@@ -231,15 +231,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     Pipeline(monitor).feed_all(reader)
     stats = reader.stats
     report_read(args.log, stats)
-    report = analyze_report(monitor, bad_lines=stats.bad_lines)
+    report = analyze_report(monitor, bad_lines=stats.bad_lines, lazy_events=True)
     report["read"] = read_summary(stats)
     if stats.error:
         report["read_error"] = stats.error
     if args.signals is not None:
         _write_signals_csv(args)
     if args.format == "json":
-        json.dump(report, sys.stdout, indent=1)
-        sys.stdout.write("\n")
+        write_report_json(report, sys.stdout)  # every event, streamed
     else:
         sys.stdout.write(render_text(report))
     return 0
@@ -421,18 +420,28 @@ def _check_listen(host: str, port: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    commands = {"analyze": cmd_analyze, "demo": cmd_demo, "serve": cmd_serve, "export": cmd_export}
-    try:
-        return commands[args.command](args)
-    except UsageError as exc:
-        print(f"canwatch: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except BrokenPipeError:  # `canwatch analyze x.log | head`
-        return 0
-    except KeyboardInterrupt:
-        return 130
+    from canwatch.text import printable_stderr
+
+    # every message, warning and log line on stderr quotes files and the bus: no
+    # control character of theirs reaches the terminal (canwatch.text)
+    with printable_stderr():
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        commands = {
+            "analyze": cmd_analyze,
+            "demo": cmd_demo,
+            "serve": cmd_serve,
+            "export": cmd_export,
+        }
+        try:
+            return commands[args.command](args)
+        except UsageError as exc:
+            print(f"canwatch: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except BrokenPipeError:  # `canwatch analyze x.log | head`
+            return 0
+        except KeyboardInterrupt:
+            return 130
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import math
 import os
 import statistics
 import time
-from collections.abc import AsyncIterator, Iterator, Sequence
+from collections.abc import AsyncIterator, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
@@ -34,7 +34,7 @@ from typing import Final
 
 from canwatch.frame import Frame
 from canwatch.sources.base import FrameSource, SourceStatus
-from canwatch.sources.readers import LogReader, LogReadStats, open_log
+from canwatch.sources.readers import LogReader, LogReadStats, open_log, parse_candump_line
 
 #: Frames per batch at speed 0: large enough to amortise the per-batch pipeline cost,
 #: small enough (a few ms of parsing) that the event loop stays responsive.
@@ -47,40 +47,8 @@ PACED_MAX_BATCH_FRAMES: Final = 5000
 _GAP_SAMPLE: Final = 10_000
 #: Loop offset gap for a log without two distinct timestamps.
 _FALLBACK_GAP_S: Final = 0.001
-
-
-_PROBE_BYTES: Final = 4096
-
-
-def _candump_time(line: bytes) -> float | None:
-    """The timestamp of a candump -L line ``(1739380000.000000) can0 ...``."""
-    if not line.startswith(b"("):
-        return None
-    end = line.find(b")")
-    try:
-        return float(line[1:end]) if end > 1 else None
-    except ValueError:
-        return None
-
-
-def _probe_length(path: Path) -> float | None:
-    """A candump log's length from its first and last lines (no full read), so the
-    REPLAY badge knows it on the first pass; None for other formats or on any doubt
-    (the first pass's end then measures it)."""
-    if path.suffix.lower() != ".log":
-        return None
-    try:
-        with path.open("rb") as f:
-            first = _candump_time(f.readline(256))
-            size = f.seek(0, os.SEEK_END)
-            f.seek(max(0, size - _PROBE_BYTES))
-            tail = f.read(_PROBE_BYTES).splitlines()
-    except OSError:
-        return None
-    last = next((t for t in map(_candump_time, reversed(tail)) if t is not None), None)
-    if first is None or last is None or last < first:
-        return None
-    return round(last - first, 6)
+#: The head and the tail of a candump log read for its span (``length_s``).
+_SPAN_PROBE_BYTES: Final = 64 * 1024
 
 
 @dataclass
@@ -142,10 +110,22 @@ class ReplaySource(FrameSource):
         self.passes = 0
         self._reader: LogReader | None = None
         self._gaps: list[float] = []
-        # where the replay is, for the dashboard's REPLAY badge (describe()):
-        self._pass_start: float | None = None  # (shifted) time of this pass's first frame
-        self._position_t: float | None = None  # (shifted) time of the last frame delivered
-        self.length_s: float | None = _probe_length(self.path)
+        # for details(): the pass being played, where in it, and the log's span
+        self._pass_number = 0
+        self._position_s: float | None = None
+        self._length_s: float | None = None
+        self._span_probed = False
+
+    def details(self) -> dict[str, object]:
+        return {
+            "type": "replay",
+            "file": self.path.name,
+            "speed": self.speed,
+            "loop": self.loop,
+            "loop_number": max(1, self._pass_number),
+            "position_s": None if self._position_s is None else round(self._position_s, 3),
+            "length_s": None if self._length_s is None else round(self._length_s, 3),
+        }
 
     async def _stream(self) -> AsyncIterator[Sequence[Frame]]:
         pacer = _Pacer(self.speed) if self.speed > 0 else None
@@ -156,6 +136,11 @@ class ReplaySource(FrameSource):
             self._reader = reader
             self.read_stats = reader.stats
             first_pass = self.passes == 0
+            if not self._span_probed:
+                self._span_probed = True
+                self._length_s = candump_span(self.path)
+            self._pass_number = self.passes + 1
+            self._position_s = None
             times = _PassTimes()
             frames = self._shifted(reader, offset, times, first_pass)
             if pacer is None:
@@ -163,28 +148,27 @@ class ReplaySource(FrameSource):
             else:
                 batches = self._paced_batches(frames, reader, first_pass, pacer)
             async for batch in batches:
-                if batch:
-                    if self._pass_start is None:
-                        self._pass_start = batch[0].timestamp
-                    self._position_t = batch[-1].timestamp
+                if times.first_raw is not None:
+                    at = batch[-1].timestamp - offset - times.first_raw
+                    if self._position_s is None or at > self._position_s:
+                        self._position_s = at
                 yield batch
             reader.close()
             self._reader = None
             self.passes += 1
             if first_pass:
+                if times.first_raw is not None:  # now known exactly
+                    self._length_s = max(0.0, times.max_shifted - times.first_raw)
                 self._sync_bad_lines(reader, first_pass)
                 if reader.stats.truncated:
                     # Recorded once: every later pass hits the same damage.
                     self.set_status(self.status, f"{self.path.name}: {reader.stats.error}")
-            if first_pass and times.first_raw is not None:
-                self.length_s = round(times.max_shifted - offset - times.min_raw, 6)
             if not self.loop:
                 return
             if times.first_raw is None:
                 self.set_status(self.status, f"{self.path.name}: log has no frames to loop")
                 return
             offset = times.max_shifted - times.min_raw + self._loop_gap()
-            self._pass_start = self._position_t = None  # the next pass's first batch sets it
 
     def _shifted(
         self, reader: LogReader, offset: float, times: _PassTimes, first_pass: bool
@@ -258,31 +242,6 @@ class ReplaySource(FrameSource):
             # close together go out as one batch instead of one wake-up each.
             await asyncio.sleep(max(pacer.delay_until(pending.timestamp), PACED_TICK_S))
 
-    @property
-    def loop_number(self) -> int:
-        """The pass being read (1 on the first); the last one read once the replay ended."""
-        return self.passes + 1 if self._reader is not None else max(1, self.passes)
-
-    @property
-    def position_s(self) -> float:
-        """Log time from this pass's first frame to the last frame delivered."""
-        if self._pass_start is None or self._position_t is None:
-            return 0.0
-        return round(max(0.0, self._position_t - self._pass_start), 3)
-
-    def describe(self) -> dict[str, object]:
-        out = super().describe()
-        out["details"] = {
-            "kind": "replay",
-            "file": self.path.name,
-            "speed": self.speed,
-            "loop": self.loop,
-            "loop_number": self.loop_number,
-            "position_s": self.position_s,
-            "length_s": self.length_s,
-        }
-        return out
-
     def close(self) -> None:
         reader, self._reader = self._reader, None
         if reader is not None:
@@ -291,3 +250,39 @@ class ReplaySource(FrameSource):
         # replay that did not fail is stopped.
         if self.status not in (SourceStatus.ERROR, SourceStatus.STOPPED):
             self.set_status(SourceStatus.STOPPED)
+
+
+def candump_span(path: Path) -> float | None:
+    """Seconds from the first to the last frame of a plain candump ``.log``, from its
+    first and last 64 KiB (candump writes in time order); None for any other format,
+    a gzipped log or one whose head or tail holds no frame."""
+    if path.suffix.lower() != ".log":
+        return None
+    try:
+        with path.open("rb") as f:
+            head = f.read(_SPAN_PROBE_BYTES)
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(0, size - _SPAN_PROBE_BYTES))
+            tail = f.read(_SPAN_PROBE_BYTES)
+    except OSError:
+        return None
+    head_lines = head.split(b"\n")
+    if len(head) == _SPAN_PROBE_BYTES:
+        head_lines.pop()  # cut by the probe
+    tail_lines = tail.split(b"\n")
+    if size > _SPAN_PROBE_BYTES:
+        tail_lines.pop(0)  # cut by the probe
+    first = _first_time(head_lines)
+    last = _first_time(reversed(tail_lines))
+    if first is None or last is None:
+        return None
+    return max(0.0, last - first)
+
+
+def _first_time(lines: Iterable[bytes]) -> float | None:
+    for line in lines:
+        try:
+            return parse_candump_line(line).timestamp
+        except ValueError:
+            continue
+    return None

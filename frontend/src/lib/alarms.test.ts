@@ -36,7 +36,7 @@ describe('view models', () => {
     expect(alarmView(alarm(), devices, () => T0).subject).toBe('Left drive front');
   });
   it("event times in a replay are positions in the log, with the loop; ages on the bus's clock", () => {
-    const replay = { kind: 'replay' as const, file: 'q42.log', speed: 1, loop: true, loop_number: 2, position_s: 30, length_s: 150 };
+    const replay = { type: 'replay' as const, file: 'q42.log', speed: 1, loop: true, loop_number: 2, position_s: 30, length_s: 150 };
     const clock = () => T0 + 200;
     const r = { details: replay, passStart: T0 + 170 }; // pass 2 began at T0 + 170
     expect(eventView(event(1, { t: T0 + 195 }), new Map(), clock, r).at).toBe('0:25.0, loop 2');

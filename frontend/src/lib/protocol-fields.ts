@@ -25,8 +25,11 @@ import type {
   SnapshotMsg,
   DriverStationCounters,
   LoadWindow,
-  ReplayDetails,
   Source,
+  BusDetails,
+  SlcanDetails,
+  ReplayDetails,
+  DemoDetails,
 } from './protocol';
 import type { BusLoadHistory } from './bus-history';
 import type { RecordingInfo } from './recordings';
@@ -82,21 +85,27 @@ const EVENT = ['seq', 't', 't_utc', 'bus', 'kind', 'severity', 'message', 'devic
 const ALARM = [
   'key', 'kind', 'severity', 'since', 'since_utc', 'bus', 'message', 'device', 'match',
 ] as const; // prettier-ignore
-const REPLAY_DETAILS = [
-  'kind', 'file', 'speed', 'loop', 'loop_number', 'position_s', 'length_s',
-] as const; // prettier-ignore
 const SOURCE = [
   'name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last_error', 'details',
 ] as const; // prettier-ignore
+const BUS_DETAILS = ['type', 'interface', 'channel', 'bitrate'] as const;
+const SLCAN_DETAILS = [
+  'type', 'channel', 'bitrate', 'adapter_errors', 'dropped_frames', 'timestamped',
+] as const; // prettier-ignore
+const REPLAY_DETAILS = [
+  'type', 'file', 'speed', 'loop', 'loop_number', 'position_s', 'length_s',
+] as const; // prettier-ignore
+const DEMO_DETAILS = ['type', 'speed'] as const;
 const FRAME_ROW = [
   'bus', 'id', 'extended', 'dlc', 'data', 'changed', 'period_ms', 'count', 'last_t', 'error', 'fd',
 ] as const; // prettier-ignore
 const FRAME_ROW_PATCH = FRAME_ROW;
 const HELLO = ['type', 'server', 'version', 'protocol', 'spec_revision', 'delta_hz', 'instance'] as const;
-const SNAPSHOT = [
+const MESSAGE_STATE = [
   'type', 'seq', 't', 'sources', 'buses', 'devices', 'match', 'alarms', 'events', 'clocks',
 ] as const; // prettier-ignore
-const DELTA = [...SNAPSHOT, 'device_patches'] as const;
+const SNAPSHOT = [...MESSAGE_STATE, 'events_held', 'events_dropped'] as const;
+const DELTA = [...MESSAGE_STATE, 'device_patches', 'events_not_sent'] as const;
 const FRAMES = ['type', 'seq', 't', 'subscription', 'rows'] as const;
 
 check<Exactly<DeviceRef, typeof DEVICE_REF>>();
@@ -113,10 +122,13 @@ check<Exactly<LoadWindow, typeof LOAD_WINDOW>>();
 check<Exactly<BusLoadHistory, typeof BUS_LOAD_HISTORY>>();
 check<Exactly<RecordingInfo, typeof RECORDING>>();
 check<Exactly<Bus, typeof BUS>>();
-check<Exactly<ReplayDetails, typeof REPLAY_DETAILS>>();
 check<Exactly<Match, typeof MATCH>>();
 check<Exactly<Alarm, typeof ALARM>>();
 check<Exactly<Source, typeof SOURCE>>();
+check<Exactly<BusDetails, typeof BUS_DETAILS>>();
+check<Exactly<SlcanDetails, typeof SLCAN_DETAILS>>();
+check<Exactly<ReplayDetails, typeof REPLAY_DETAILS>>();
+check<Exactly<DemoDetails, typeof DEMO_DETAILS>>();
 check<Exactly<FrameRow, typeof FRAME_ROW>>();
 check<Exactly<FrameRowPatch, typeof FRAME_ROW_PATCH>>();
 check<Exactly<HelloMsg, typeof HELLO>>();
@@ -140,11 +152,14 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   BusLoadHistory: BUS_LOAD_HISTORY,
   Recording: RECORDING,
   Bus: BUS,
-  ReplayDetails: REPLAY_DETAILS,
   Match: MATCH,
   Event: EVENT,
   Alarm: ALARM,
   Source: SOURCE,
+  BusDetails: BUS_DETAILS,
+  SlcanDetails: SLCAN_DETAILS,
+  ReplayDetails: REPLAY_DETAILS,
+  DemoDetails: DEMO_DETAILS,
   FrameRow: FRAME_ROW,
   FrameRowPatch: FRAME_ROW_PATCH,
   Hello: HELLO,

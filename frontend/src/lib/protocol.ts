@@ -277,31 +277,61 @@ export interface Alarm {
   match: MatchContext | null;
 }
 
-/** What a replay source is doing (Source.details of a replay). */
+/** A live bus through python-can (socketcan, slcan, socketcand, virtual, ...). */
+export interface BusDetails {
+  type: 'bus';
+  interface: string;
+  channel: string;
+  /** The CAN bit rate asked for; null: the interface's own. */
+  bitrate: number | null;
+}
+
+/** canwatch's fast slcan reader (`slcanfast:`): the adapter's counters. */
+export interface SlcanDetails {
+  type: 'slcanfast';
+  channel: string;
+  bitrate: number;
+  adapter_errors: number;
+  /** Frames read but dropped because the server fell behind. */
+  dropped_frames: number;
+  timestamped: number;
+}
+
+/** A recorded log played as if live: the screen shows the past. */
 export interface ReplayDetails {
-  kind: 'replay';
+  type: 'replay';
+  /** The log's file name, no folder. */
   file: string;
-  /** 1 real time, 0 as fast as possible. */
+  /** 1 = real time, 0 = as fast as possible. */
   speed: number;
   loop: boolean;
-  /** The pass being read, 1 on the first. */
+  /** The pass being played, 1 = the first. */
   loop_number: number;
-  /** Log time into the current pass, seconds. */
-  position_s: number;
-  /** The log's length; null until known. */
+  /** Log seconds from the log's start to the latest frame of this pass; null before one. */
+  position_s: number | null;
+  /** The log's span; null while unknown. */
   length_s: number | null;
 }
 
+/** The built-in simulated robot. */
+export interface DemoDetails {
+  type: 'demo';
+  speed: number;
+}
+
+export type SourceDetails = BusDetails | SlcanDetails | ReplayDetails | DemoDetails;
+
 export interface Source {
   name: string;
+  /** replay, demo, slcanfast, or the python-can interface. */
   kind: string;
   status: SourceStatus;
   frames: number;
   bad_lines: number;
   errors: number;
   last_error: string | null;
-  /** Kind-specific state; a replay's file, speed and position. */
-  details: ReplayDetails | null;
+  /** What this kind of source adds, tagged by `type`; null: nothing. */
+  details: SourceDetails | null;
 }
 
 /** cansniffer-style row: one per bus + arbitration id. */
@@ -359,10 +389,14 @@ export interface SnapshotMsg {
   devices: Device[];
   match: Match[];
   alarms: Alarm[];
-  /** Newest 200. */
+  /** The newest 200 of the server's event history. */
   events: Event[];
   /** Log time now of each bus (s): ages are measured on it. */
   clocks: Record<string, number>;
+  /** Events in the server's history now (GET /api/events reads them). */
+  events_held: number;
+  /** Events the bounded history let go since the server started: gone for good. */
+  events_dropped: number;
 }
 
 export interface DeltaMsg {
@@ -383,6 +417,9 @@ export interface DeltaMsg {
   events: Event[];
   /** Log time now of each bus, in every delta. */
   clocks: Record<string, number>;
+  /** Changed events of this tick beyond the 1,000 a delta carries (in the history);
+   * left out when 0. */
+  events_not_sent?: number;
 }
 
 export interface FramesMsg {

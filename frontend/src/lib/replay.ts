@@ -15,7 +15,7 @@ export interface ReplayState {
 /** The replay among the sources (the server replays one log at a time). */
 export function replayOf(sources: readonly Source[]): ReplayState | null {
   for (const s of sources) {
-    if (s.kind === 'replay' && s.details && s.details.kind === 'replay') return { details: s.details, status: s.status };
+    if (s.details?.type === 'replay') return { details: s.details, status: s.status };
   }
   return null;
 }
@@ -43,7 +43,7 @@ export interface ReplayBadge {
 
 /** The built-in demo robot is not a robot either: a DEMO badge, never "live". */
 export function demoBadge(sources: readonly Source[]): ReplayBadge | null {
-  const demo = sources.find((s) => s.kind === 'demo');
+  const demo = sources.find((s) => s.kind === 'demo' || s.details?.type === 'demo');
   if (!demo) return null;
   return {
     label: 'DEMO',
@@ -56,7 +56,7 @@ export function demoBadge(sources: readonly Source[]): ReplayBadge | null {
 export function replayBadge(r: ReplayState): ReplayBadge {
   const d = r.details;
   const ended = r.status === 'stopped' || r.status === 'error';
-  const position = `${formatPosition(d.position_s)} / ${d.length_s === null ? '?' : formatPosition(d.length_s)}`;
+  const position = `${d.position_s === null ? '—' : formatPosition(d.position_s)} / ${d.length_s === null ? '?' : formatPosition(d.length_s)}`;
   const parts = [speedText(d.speed), position];
   if (d.loop) parts.push(`loop ${d.loop_number}`);
   return {
@@ -74,7 +74,8 @@ export function replayBadge(r: ReplayState): ReplayBadge {
  */
 export function passStartOf(sources: readonly Source[], t: number | null): number | null {
   const r = replayOf(sources);
-  return r && t !== null ? t - r.details.position_s : null;
+  const position = r?.details.position_s;
+  return position != null && t !== null ? t - position : null;
 }
 
 /**

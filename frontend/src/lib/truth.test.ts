@@ -158,7 +158,7 @@ describe('verdict', () => {
 });
 
 describe('replay', () => {
-  const d: ReplayDetails = { kind: 'replay', file: 'q42.log', speed: 5, loop: true, loop_number: 2, position_s: 83.4, length_s: 150 };
+  const d: ReplayDetails = { type: 'replay', file: 'q42.log', speed: 5, loop: true, loop_number: 2, position_s: 83.4, length_s: 150 };
   it('a badge with file, speed, position / length and loop', () => {
     const src = { name: 'replay:q42.log', kind: 'replay', status: 'active' as const, frames: 1, bad_lines: 0, errors: 0, last_error: null, details: d };
     const r = replayOf([src]);

@@ -192,6 +192,8 @@ export function snapshot(over: Partial<SnapshotMsg> = {}): SnapshotMsg {
     alarms: [],
     events: [],
     clocks: { can_s0: T0 },
+    events_held: 0,
+    events_dropped: 0,
     ...over,
   };
 }

@@ -51,7 +51,7 @@
             <span>{formatCount(s.frames)} frames</span>
             {#if s.bad_lines > 0}<span class="warn">{formatCount(s.bad_lines)} bad lines</span>{/if}
             {#if s.errors > 0}<span class="bad">{s.errors} errors</span>{/if}
-            {#if s.details?.kind === 'replay'}
+            {#if s.details?.type === 'replay'}
               {@const b = replayBadge({ details: s.details, status: s.status })}
               <span class="replay">{b.file} · {b.detail}</span>
             {/if}
