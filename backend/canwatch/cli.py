@@ -110,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument(
         "--bus", dest="default_bus", default="can0", help="bus name for formats without one"
     )
+    analyze.add_argument(
+        "--full",
+        action="store_true",
+        help="every heartbeat change point in the report (default: at most 10,000, "
+        "counted in heartbeat.samples_total)",
+    )
     _add_monitor_options(analyze)
 
     demo = sub.add_parser("demo", help="the built-in simulated robot")
@@ -223,6 +229,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from canwatch.sources.readers import LogOpenError, open_log
 
     monitor = _monitor(args)
+    if args.full:
+        monitor.sample_budget.left = None  # keep every heartbeat change point
     monitor.events.track_changes = False  # the report lists the history; nobody drains
     try:
         reader = open_log(args.log, default_bus=args.default_bus)
@@ -231,7 +239,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     Pipeline(monitor).feed_all(reader)
     stats = reader.stats
     report_read(args.log, stats)
-    report = analyze_report(monitor, bad_lines=stats.bad_lines, lazy_events=True)
+    report = analyze_report(monitor, bad_lines=stats.bad_lines, full=args.full, lazy_events=True)
     report["read"] = read_summary(stats)
     if stats.error:
         report["read_error"] = stats.error

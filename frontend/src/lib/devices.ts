@@ -32,11 +32,18 @@ export interface DeviceFilter {
 
 export const DEFAULT_SORT: DeviceSort = { key: 'status', dir: 'asc' };
 
-export const STATUS_RANK: Record<DeviceStatus, number> = { offline: 0, missing: 1, online: 2 };
+export const STATUS_RANK: Record<DeviceStatus, number> = {
+  offline: 0,
+  unanswered: 1,
+  missing: 2,
+  online: 3,
+};
 
+/** Unanswered: robot code commands it, it never sent a frame (wrong id, unplugged). */
 export const STATUS_LABEL: Record<DeviceStatus, string> = {
   online: 'online',
   offline: 'OFFLINE',
+  unanswered: 'NO ANSWER',
   missing: 'MISSING',
 };
 
@@ -81,11 +88,12 @@ export function deviceRate(d: Pick<Device, 'status' | 'frames_per_s'>): number {
   return d.status === 'online' ? d.frames_per_s : 0;
 }
 
-/** What the dashboard calls a device: the server's `label` when it sends one (lane
- * i15), else the roster name or model + number (lib/format deviceName). */
+/**
+ * The name column: the roster name (the model and number have columns of their own),
+ * else the server's label ("SPARK MAX/Flex #2"), else a name from the shared tables.
+ */
 export function displayName(d: Device): string {
-  const label = d.label?.trim();
-  return label ? (d.name?.trim() ? `${d.name.trim()} (${label})` : label) : deviceName(d, d.model);
+  return d.name?.trim() || d.label || deviceName(d, d.model);
 }
 
 function compareBy(key: DeviceSortKey, a: Device, b: Device): number {
@@ -192,7 +200,7 @@ export function nextSort(current: DeviceSort, key: DeviceSortKey): DeviceSort {
 }
 
 export function statusCounts(devices: Iterable<Device>): Record<DeviceStatus, number> {
-  const c: Record<DeviceStatus, number> = { online: 0, offline: 0, missing: 0 };
+  const c: Record<DeviceStatus, number> = { online: 0, offline: 0, unanswered: 0, missing: 0 };
   for (const d of devices) c[d.status] = (c[d.status] ?? 0) + 1;
   return c;
 }

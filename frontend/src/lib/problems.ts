@@ -22,7 +22,9 @@ import { refName } from './alarms';
 /** Start kind -> end kind and the alarm key the start raised. */
 const INCIDENTS: Record<string, { end: string; key: (e: Event) => string | null }> = {
   device_offline: { end: 'device_online', key: (e) => (e.device ? `device_offline:${deviceKey(e.device)}` : null) },
-  heartbeat_lost: { end: 'heartbeat_restored', key: (e) => `heartbeat_lost:${e.bus}` },
+  // per robot (one alarm whichever buses carry the heartbeat): the two ends may be on
+  // different buses
+  heartbeat_lost: { end: 'heartbeat_restored', key: () => 'heartbeat_lost:robot' },
   bus_off: { end: 'bus_recovered', key: (e) => `bus_off:${e.bus}` },
   source_lost: {
     end: 'source_restored',
@@ -315,7 +317,7 @@ export function bannerProblems(all: readonly Problem[]): Problem[] {
 }
 
 /** Devices with something this match (an outage, a fault, a reset), not acknowledged,
- * or offline / missing now: the Devices view's "Problems". */
+ * or offline / unanswered / missing now: the Devices view's "Problems". */
 export function problemDevices(
   devices: Iterable<Device>,
   trouble: ReadonlyMap<string, DeviceTrouble>,
@@ -323,7 +325,7 @@ export function problemDevices(
 ): Set<string> {
   const out = new Set<string>();
   for (const d of devices) {
-    if (d.status === 'offline' || d.status === 'missing') {
+    if (d.status === 'offline' || d.status === 'missing' || d.status === 'unanswered') {
       out.add(d.key);
       continue;
     }

@@ -41,18 +41,18 @@ type Exactly<T, L extends readonly PropertyKey[]> = [Exclude<keyof T, L[number]>
   : false;
 const check = <T extends true>(): T | undefined => undefined;
 
-const DEVICE_REF = ['bus', 'device_type', 'manufacturer', 'device_number', 'name'] as const;
+const DEVICE_REF = ['key', 'bus', 'device_type', 'manufacturer', 'device_number', 'name', 'label'] as const;
 const MATCH_CONTEXT = ['mode', 'match_number', 'match_time', 'tournament_type'] as const;
 const DEVICE_API = [
-  'api_id', 'api_id_hex', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data',
-  'last_t', 'last_t_utc', 'arbitration_id', 'arbitration_id_hex', 'signals', 'units',
-  'expected_period_ms', 'load_share',
+  'api_id', 'api_id_hex', 'api_class', 'api_index', 'direction', 'evidence', 'frames', 'period_ms',
+  'rate_hz', 'last_data', 'last_t', 'last_t_utc', 'arbitration_id', 'arbitration_id_hex', 'signals',
+  'units', 'expected_period_ms', 'load_share',
 ] as const; // prettier-ignore
 const DEVICE = [
   'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
-  'device_number', 'name', 'model', 'status', 'frames', 'first_seen', 'first_seen_utc',
-  'last_seen', 'last_seen_utc', 'frames_per_s', 'outages', 'longest_outage_ms', 'apis',
-  'load_share', 'offline_after_ms', 'label',
+  'device_number', 'name', 'model', 'label', 'status', 'frames', 'host_frames', 'first_seen',
+  'first_seen_utc', 'last_seen', 'last_seen_utc', 'frames_per_s', 'outages', 'longest_outage_ms',
+  'apis', 'load_share', 'offline_after_ms',
 ] as const; // prettier-ignore
 /** A patch has every field of its object (all but the key optional). */
 const DEVICE_API_PATCH = DEVICE_API;
@@ -78,7 +78,7 @@ const BUS = [
 const MATCH = [
   't', 'bus', 'match_time', 'match_number', 'replay_number', 'red_alliance', 'enabled',
   'autonomous', 'test', 'watchdog', 'tournament_type', 'year', 'month', 'day', 'hour', 'minute',
-  'second', 'mode', 'time_utc', 't_utc', 'age_ms', 'heartbeat_ok', 'tournament_name',
+  'second', 'mode', 'time_utc', 't_utc', 'clock_synced', 'age_ms', 'heartbeat_ok', 'tournament_name',
 ] as const; // prettier-ignore
 /** Event's named fields; kind-specific extras ride along. */
 const EVENT = ['seq', 't', 't_utc', 'bus', 'kind', 'severity', 'message', 'device', 'match'] as const;
@@ -168,11 +168,5 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   Frames: FRAMES,
 };
 
-/**
- * Fields the frontend types but the backend does not send (yet): `label` comes with
- * lane i15's device names; until then the dashboard names devices itself.
- */
-export const FRONTEND_ONLY: Record<string, readonly string[]> = {
-  Device: ['label'],
-  DevicePatch: ['label'],
-};
+/** Fields the frontend types but the backend does not send (none today). */
+export const FRONTEND_ONLY: Record<string, readonly string[]> = {};

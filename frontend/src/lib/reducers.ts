@@ -238,8 +238,8 @@ const DEVICE_FIELDS: ReadonlySet<string> = new Set(PROTOCOL_FIELDS.Device);
 /** What a new api must come with (its first broadcast); later fields may be absent
  * from an older server, so they do not count as a lost base. */
 const API_FIELDS: readonly (keyof DeviceApi)[] = [
-  'api_id', 'api_class', 'api_index', 'frames', 'period_ms', 'rate_hz', 'last_data', 'last_t',
-  'arbitration_id', 'signals', 'units', 'expected_period_ms', 'load_share',
+  'api_id', 'api_class', 'api_index', 'direction', 'evidence', 'frames', 'period_ms', 'rate_hz',
+  'last_data', 'last_t', 'arbitration_id', 'signals', 'units', 'expected_period_ms', 'load_share',
 ]; // prettier-ignore
 const API_FIELD_SET: ReadonlySet<string> = new Set(PROTOCOL_FIELDS.DeviceApi);
 

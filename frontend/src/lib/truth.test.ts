@@ -63,7 +63,7 @@ describe('problems that stay until understood', () => {
     const events = [offline(T0 - 21.5), online(T0 - 20, 1500)];
     const all = problems(input({ events }));
     expect(all).toHaveLength(1);
-    expect(all[0]).toMatchObject({ id: `device_offline:${KEY}`, active: false, tone: 'warn', text: 'SPARK MAX 3 back after 1.5 s' });
+    expect(all[0]).toMatchObject({ id: `device_offline:${KEY}`, active: false, tone: 'warn', text: 'SPARK MAX #3 back after 1.5 s' });
     expect(openProblems(all)).toHaveLength(1);
     expect(bannerProblems(all)).toHaveLength(1);
     const trouble = deviceTrouble(events, -Infinity);
@@ -77,12 +77,12 @@ describe('problems that stay until understood', () => {
     expect(problemDevices([device({ device_number: 3 })], trouble, acks).size).toBe(0);
     // a new outage after the acknowledgement brings it back
     const again = problems(input({ events: [...events, offline(T0 - 5, 3), online(T0 - 4, 1000, 4)], acks }));
-    expect(openProblems(again).map((p) => p.text)).toEqual(['SPARK MAX 3 back after 1.0 s']);
+    expect(openProblems(again).map((p) => p.text)).toEqual(['SPARK MAX #3 back after 1.0 s']);
   });
 
   it('an ongoing outage is red and says for how long; the server message loses its match suffix', () => {
     const all = problems(input({ events: [offline(T0 - 12)], alarms: [alarm({ key: `device_offline:${KEY}`, device: REF, message: 'SPARK MAX 3 offline (silent > 500 ms), Q42 teleop, T-45 s' })] }));
-    expect(all[0]).toMatchObject({ active: true, tone: 'crit', text: 'SPARK MAX 3 offline for 12 s' });
+    expect(all[0]).toMatchObject({ active: true, tone: 'crit', text: 'SPARK MAX #3 offline for 12 s' });
     expect(shortMessage('Heartbeat lost: robot program hung, Q42 teleop, T-45 s')).toBe('Heartbeat lost: robot program hung');
     expect(shortMessage('CAN error on can0: bus_error, disabled')).toBe('CAN error on can0: bus_error');
   });
@@ -90,7 +90,7 @@ describe('problems that stay until understood', () => {
   it('"this match": events before the match started do not count', () => {
     const events = [offline(T0 - 100), online(T0 - 99, 1000), offline(T0 - 10, 3), online(T0 - 9, 800, 4)];
     const all = problems(input({ events, since: T0 - 50 }));
-    expect(all.map((p) => p.text)).toEqual(['SPARK MAX 3 back after 800 ms']);
+    expect(all.map((p) => p.text)).toEqual(['SPARK MAX #3 back after 800 ms']);
     expect(troubleSummary(deviceTrouble(events, -Infinity).get(KEY)!, T0)).toBe('2 outages, longest 1.0 s, last 9.0 s ago');
   });
 
@@ -106,7 +106,7 @@ describe('problems that stay until understood', () => {
     );
     expect(all.map((p) => [p.id, p.active, p.text])).toEqual([
       ['bus_state:can_s1', true, 'bus can_s1: CAN controller on can_s1 error-warning'],
-      ['heartbeat_lost:can_s0', false, 'bus can_s0 back after 1.0 s'],
+      ['heartbeat_lost:robot', false, 'bus can_s0 back after 1.0 s'],
     ]);
   });
 
@@ -123,13 +123,13 @@ describe('verdict', () => {
     expect(verdict({ ready: true, stale: false, staleText: '', problems: one, busCount: 1 })).toMatchObject({
       tone: 'warn',
       headline: '1 PROBLEM',
-      worst: 'SPARK MAX 3 back after 1.5 s',
+      worst: 'SPARK MAX #3 back after 1.5 s',
     });
     const two = openProblems(p({ events: [offline(T0 - 3)], alarms: [alarm({ key: `device_offline:${KEY}`, device: REF }), alarm({ key: 'w', severity: 'warning', device: null })] }));
     expect(verdict({ ready: true, stale: false, staleText: '', problems: two, busCount: 1 })).toMatchObject({
       tone: 'crit',
       headline: '2 PROBLEMS',
-      worst: 'SPARK MAX 3 offline for 3.0 s',
+      worst: 'SPARK MAX #3 offline for 3.0 s',
     });
   });
   it('no verdict on old data or before the server', () => {

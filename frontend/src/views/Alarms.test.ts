@@ -73,13 +73,13 @@ describe('critical alarm banner', () => {
     expect(banner).toHaveAttribute('data-testid', 'alarm-banner');
     expect(banner).toHaveAttribute('data-active', 'true');
     expect(banner).toHaveTextContent('CRITICAL');
-    expect(banner).toHaveTextContent('SPARK MAX 12');
+    expect(banner).toHaveTextContent('SPARK MAX #12');
 
     const online = event(2, { kind: 'device_online', severity: 'info', t: T0 - 3.5, device: ref, outage_ms: 1500 });
     feed(delta(3, { alarms: [], events: [online] })); // condition cleared: still shown, amber
     const cleared = screen.getByRole('alert');
     expect(cleared).toHaveAttribute('data-active', 'false');
-    expect(cleared).toHaveTextContent('CLEARED: SPARK MAX 12 back after 1.5 s (1 outage, 1.5 s, 3.7 s ago)');
+    expect(cleared).toHaveTextContent('CLEARED: SPARK MAX #12 back after 1.5 s (1 outage, 1.5 s, 3.7 s ago)');
 
     await fireEvent.click(within(screen.getByRole('alert')).getByRole('button', { name: 'Acknowledge' }));
     expect(screen.queryByRole('alert')).toBeNull();
@@ -98,7 +98,7 @@ describe('critical alarm banner', () => {
       }),
     );
     render(AlertBanner, { context: appContext(app) });
-    expect(screen.getByRole('alert')).toHaveTextContent('SPARK MAX 12 back after 1.5 s');
+    expect(screen.getByRole('alert')).toHaveTextContent('SPARK MAX #12 back after 1.5 s');
     expect(app.problems.devices.has(device().key)).toBe(true);
   });
 

@@ -64,12 +64,13 @@
     { value: 'all', label: 'All' },
     { value: 'problem', label: 'Problems' },
     { value: 'offline', label: 'Offline' },
+    { value: 'unanswered', label: 'No answer' },
     { value: 'missing', label: 'Missing' },
     { value: 'online', label: 'Online' },
   ];
 
   function countFor(v: StatusFilter): number {
-    if (v === 'all') return counts.online + counts.offline + counts.missing;
+    if (v === 'all') return counts.online + counts.offline + counts.unanswered + counts.missing;
     if (v === 'problem') return problems.devices.size;
     return counts[v];
   }

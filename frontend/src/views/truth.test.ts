@@ -118,7 +118,7 @@ describe('the verdict', () => {
       }),
     );
     expect(screen.getByTestId('verdict-headline')).toHaveTextContent('1 PROBLEM');
-    expect(screen.getByTestId('verdict-worst')).toHaveTextContent('SPARK MAX 12 offline for 5.1 s');
+    expect(screen.getByTestId('verdict-worst')).toHaveTextContent('SPARK MAX #12 offline for 5.1 s');
     expect(screen.getByTestId('verdict')).toHaveAttribute('data-tone', 'crit');
     expect(screen.getByTestId('bus-chip')).toHaveTextContent('can_s0 1 PROBLEM 0/1');
   });
