@@ -496,6 +496,37 @@ def test_protocol_schema_exports_every_object() -> None:
     assert schema["event_kinds"] == list(EVENT_KINDS)
 
 
+def _undescribed(schemas: dict[str, Any]) -> list[str]:
+    return [
+        f"{name}.{field}"
+        for name, schema in schemas.items()
+        for field, prop in (schema.get("properties") or {}).items()
+        if not str(prop.get("description", "")).strip()
+    ]
+
+
+def test_every_schema_field_and_parameter_has_a_description(tmp_path: Path) -> None:
+    """Issue 16: a script writer reads what each field means in the schema (38 of 152
+    fields had a description). Every field of the protocol schema and of the OpenAPI
+    components, and every operation's parameter, says what it is."""
+    protocol_defs = protocol_json_schema()["$defs"]
+    assert len(protocol_defs) > 30
+    assert _undescribed(protocol_defs) == []
+    openapi = create_app(replay_settings(tmp_path, write_log_once(tmp_path))).openapi()
+    assert _undescribed(openapi["components"]["schemas"]) == []
+    parameters = [
+        f"{method.upper()} {path} {p['name']}"
+        for path, operations in openapi["paths"].items()
+        for method, operation in operations.items()
+        for p in operation.get("parameters", [])
+        if not str(p.get("description", "")).strip()
+    ]
+    assert parameters == []
+    # a patch's field says what its whole object's does, and that absent = unchanged
+    patch = protocol_defs["DevicePatch"]["properties"]["label"]["description"]
+    assert patch.startswith("how teams say it") and patch.endswith("(left out: unchanged)")
+
+
 async def test_a_lost_source_is_retried_and_the_others_go_on(tmp_path: Path) -> None:
     """A bus that cannot open (no SocketCAN in this kernel) next to a working replay:
     source_lost alarm, retried with backoff (tests/test_faults.py), the replay goes on."""

@@ -17,9 +17,11 @@ schema, the routes and the frontend's mirror have one source of truth.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated, Any, Final, Literal, get_args
 
 from pydantic import MISSING, BaseModel, ConfigDict, Field
+from pydantic.config import JsonDict
 from pydantic.json_schema import SkipJsonSchema, models_json_schema
 
 #: 2: deltas carry devices already sent as ``device_patches`` (changed fields only).
@@ -101,11 +103,13 @@ class _Model(BaseModel):
 # ---------------------------------------------------------------- shared objects
 class DeviceRef(_Model):
     key: str = Field(description="bus/device_type/manufacturer/device_number: never changes")
-    bus: str
-    device_type: int
-    manufacturer: int
-    device_number: int
-    name: str | None = None
+    bus: str = Field(description="the bus it is on, e.g. can_s0")
+    device_type: int = Field(description="FRC device type, 0-31 (2 = motor controller)")
+    manufacturer: int = Field(
+        description="FRC manufacturer id, 0-255 (5 = REV, 4 = CTR Electronics)"
+    )
+    device_number: int = Field(description="the CAN id set on the device, 0-63")
+    name: str | None = Field(default=None, description="the roster's name; null: not in the roster")
     label: str = Field(
         description="how people name it at the time of the event, e.g. 'SPARK MAX/Flex #2' "
         "or 'Left drive (SPARK MAX #2)'; may improve later, the key does not change"
@@ -113,29 +117,39 @@ class DeviceRef(_Model):
 
 
 class MatchContext(_Model):
-    mode: Mode
-    match_number: int
-    match_time: int
-    tournament_type: int
+    mode: Mode = Field(description="the robot's mode from the heartbeat when it happened")
+    match_number: int = Field(description="FMS match number; 0 outside an FMS match")
+    match_time: int = Field(
+        description="match time from the heartbeat, s; 255 outside an FMS match"
+    )
+    tournament_type: int = Field(
+        description="raw tournament type 0-3 (Match.tournament_name says it in words)"
+    )
 
 
 class DeviceApi(_Model):
     """One API (= one arbitration id) of a device."""
 
-    api_id: int
+    api_id: int = Field(
+        description="api class and index as one number: (api_class << 4) | api_index, 0-1023"
+    )
     api_id_hex: str = Field(default="", description="api_id as hex, e.g. 0x061")
-    api_class: int
-    api_index: int
+    api_class: int = Field(description="api class, 0-63 (bits 10-15 of the id)")
+    api_index: int = Field(description="api index, 0-15 (bits 6-9 of the id)")
     direction: ApiDirection = Field(description="who sends it (shared/frc/traffic.json)")
     evidence: bool = Field(
         description="its frames are the device's own (status, response, or an unknown api "
         "proven periodic): they make the device online"
     )
-    frames: int
-    period_ms: float | None
-    rate_hz: float | None
+    frames: int = Field(description="frames of this id since the start")
+    period_ms: float | None = Field(
+        description="median interval between its frames, ms; null before two"
+    )
+    rate_hz: float | None = Field(
+        description="1 / period_ms, frames per second; 0 while the device is not online; null while unknown"
+    )
     last_data: str = Field(description="payload of the latest frame, lower-case hex")
-    last_t: float
+    last_t: float = Field(description="log time of its latest frame (s)")
     last_t_utc: str | None = Field(default=None, description="last_t as ISO 8601 UTC")
     arbitration_id: int = Field(description="the full 29-bit id (addition to protocol v1)")
     arbitration_id_hex: str = Field(
@@ -153,29 +167,37 @@ class DeviceApi(_Model):
 
 class Device(_Model):
     key: str = Field(description="bus/device_type/manufacturer/device_number")
-    bus: str
-    device_type: int
-    device_type_name: str
-    manufacturer: int
-    manufacturer_name: str
-    device_number: int
-    name: str | None
+    bus: str = Field(description="the bus it is on, e.g. can_s0")
+    device_type: int = Field(description="FRC device type, 0-31 (2 = motor controller)")
+    device_type_name: str = Field(description="the device type in words (the official table)")
+    manufacturer: int = Field(
+        description="FRC manufacturer id, 0-255 (5 = REV, 4 = CTR Electronics)"
+    )
+    manufacturer_name: str = Field(description="the manufacturer in words (the official table)")
+    device_number: int = Field(description="the CAN id set on the device, 0-63")
+    name: str | None = Field(description="the roster's name; null: not in the roster")
     model: str | None = Field(
         description="the roster's model, else what its frames show (shared/frc/models.json), "
         "e.g. 'SPARK MAX/Flex', 'Talon SRX/FX (Phoenix 5)'; may improve while frames arrive"
     )
     label: str = Field(description="how teams say it: 'SPARK MAX #2', 'Left drive (SPARK MAX #2)'")
-    status: DeviceStatus
+    status: DeviceStatus = Field(
+        description="online / offline on its own periodic frames; unanswered: commanded, never answered; missing: in the roster, never heard"
+    )
     frames: int = Field(description="frames of its ids, both directions")
     host_frames: int = Field(description="of those, sent to it by the robot controller")
     first_seen: float | None = Field(description="its first frame of its own; null: never")
     first_seen_utc: str | None = Field(default=None, description="first_seen as ISO 8601 UTC")
-    last_seen: float | None
+    last_seen: float | None = Field(
+        description="log time of its latest frame of its own (s); null: never"
+    )
     last_seen_utc: str | None = Field(default=None, description="last_seen as ISO 8601 UTC")
     frames_per_s: float = Field(description="frames of its own per second")
-    outages: int
-    longest_outage_ms: float | None
-    apis: list[DeviceApi]
+    outages: int = Field(description="times it went offline")
+    longest_outage_ms: float | None = Field(description="the longest outage, ms; null: none")
+    apis: list[DeviceApi] = Field(
+        description="every api (arbitration id) of it, both directions, by api_id"
+    )
     load_share: float = Field(default=0.0, description="share of its bus's bits on the wire, 0..1")
     offline_after_ms: float | None = Field(
         default=None,
@@ -191,9 +213,27 @@ class Device(_Model):
 SignalValue = float | int | bool | str
 
 
+def _described_as(whole: type[BaseModel]) -> Callable[[JsonDict], None]:
+    """A patch's schema says what each field is with its whole object's description,
+    and that a field left out did not change."""
+
+    def describe(schema: JsonDict) -> None:
+        described = whole.model_json_schema()["properties"]
+        properties = schema.get("properties")
+        assert isinstance(properties, dict)
+        for name, prop in properties.items():
+            if isinstance(prop, dict) and "description" not in prop:
+                text = described[name]["description"]
+                prop["description"] = f"{text} (left out: unchanged)"
+
+    return describe
+
+
 class DeviceApiPatch(_Model):
     """The changed fields of one api of a device. An api the device did not have at its
     previous broadcast comes with every field (a whole ``DeviceApi``)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_described_as(DeviceApi))
 
     api_id: int = Field(description="which api: merge into the entry with this api_id")
     api_id_hex: str | MISSING = MISSING
@@ -225,6 +265,8 @@ class DevicePatch(_Model):
     """A device already broadcast: the CURRENT values of the fields that changed since
     its previous broadcast (docs/protocol.md, "Device patches")."""
 
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_described_as(Device))
+
     key: str = Field(description="which device: merge into the entry with this key")
     bus: str | MISSING = MISSING
     device_type: int | MISSING = MISSING
@@ -253,10 +295,14 @@ class DevicePatch(_Model):
 
 
 class BusErrors(_Model):
-    bus_error: int
-    bus_off: int
-    controller: int
-    other: int
+    bus_error: int = Field(
+        description="error frames reporting a bus error (protocol violation, ack or bit error)"
+    )
+    bus_off: int = Field(description="error frames reporting bus-off")
+    controller: int = Field(
+        description="error frames reporting a controller problem (error-warning, error-passive, overflow)"
+    )
+    other: int = Field(description="other error frames (lost arbitration, transceiver, no class)")
 
 
 class DriverStationCounters(_Model):
@@ -284,14 +330,18 @@ class BusHealth(_Model):
         "while polls read the same values)"
     )
     polled_at_utc: str | None = Field(default=None, description="polled_at as ISO 8601 UTC")
-    state: CanStateName
-    driver_station: DriverStationCounters | None
+    state: CanStateName = Field(
+        description="the controller's state as the kernel reports it; unknown when the poll failed"
+    )
+    driver_station: DriverStationCounters | None = Field(
+        description="the FRC Driver Station's four CAN counters; null before a good reading"
+    )
     tec: int | None = Field(description="transmit error counter: >= 128 error-passive")
     rec: int | None = Field(description="receive error counter")
     restarts: int | None = Field(description="restarts after bus-off (restart-ms or by hand)")
     rx_dropped: int | None = Field(description="received frames the kernel had no room for")
     rx_overruns: int | None = Field(description="received frames lost: controller overrun")
-    bus_errors: int | None
+    bus_errors: int | None = Field(description="bus errors the controller counted")
     error_warning: int | None = Field(description="times it entered error-warning")
     error_passive: int | None = Field(description="times it entered error-passive")
     up: bool | None = Field(description="the interface is administratively up")
@@ -343,15 +393,19 @@ class LoadWindow(_Model):
 
 
 class Bus(_Model):
-    name: str
-    frames: int
-    error_frames: int
-    frames_per_s: float
+    name: str = Field(description="the bus, e.g. can_s0 (a replay: the bus named in the log)")
+    frames: int = Field(description="frames received since the start (error frames included)")
+    error_frames: int = Field(description="error frames received since the start")
+    frames_per_s: float = Field(description="frames in the last closed 1 s load window")
     utilization: float = Field(ge=0, le=1, description="last full 1 s window")
-    utilization_peak: float = Field(ge=0, le=1)
-    bitrate: int
-    errors: BusErrors
-    state: BusStateName
+    utilization_peak: float = Field(
+        ge=0, le=1, description="highest utilization of the kept load windows (10 minutes), 0..1"
+    )
+    bitrate: int = Field(description="the bit rate the load is computed at, bit/s")
+    errors: BusErrors = Field(description="error frames by class")
+    state: BusStateName = Field(
+        description="ok / warning (error frames seen, controller error-warning or -passive) / bus_off / unknown (its source is down)"
+    )
     health: BusHealth | None = Field(
         default=None,
         description="the OS's controller state and counters; null when the OS has none "
@@ -371,7 +425,7 @@ class Bus(_Model):
 class BusLoadHistory(_Model):
     """``GET /api/buses/history``: the server's last 10 minutes of one bus's load windows."""
 
-    bus: str
+    bus: str = Field(description="the bus, e.g. can_s0")
     interval_s: float = Field(description="window length, seconds (1)")
     windows: list[LoadWindow] = Field(description="oldest first, at most 600")
     dropped: int = Field(description="older windows no longer kept")
@@ -380,24 +434,34 @@ class BusLoadHistory(_Model):
 class Match(_Model):
     """Latest heartbeat of one bus."""
 
-    t: float
-    bus: str
-    match_time: int
-    match_number: int
-    replay_number: int
-    red_alliance: bool
-    enabled: bool
-    autonomous: bool
-    test: bool
-    watchdog: bool
-    tournament_type: int
-    year: int
-    month: int
-    day: int
-    hour: int
-    minute: int
-    second: int
-    mode: Mode
+    t: float = Field(description="log time of this heartbeat (s)")
+    bus: str = Field(description="the bus it came on")
+    match_time: int = Field(
+        description="seconds, as the Driver Station shows it; 255 outside an FMS match"
+    )
+    match_number: int = Field(description="FMS match number; 0 outside an FMS match")
+    replay_number: int = Field(description="FMS replay number; 0 outside an FMS match")
+    red_alliance: bool = Field(description="the robot is on the red alliance")
+    enabled: bool = Field(description="the robot is enabled")
+    autonomous: bool = Field(description="autonomous mode bit")
+    test: bool = Field(description="test mode bit")
+    watchdog: bool = Field(description="system watchdog: actuators may run only while true")
+    tournament_type: int = Field(
+        description="raw tournament type 0-3 (tournament_name says it in words)"
+    )
+    year: int = Field(
+        description="raw heartbeat year: (calendar year - 1900) mod 64; time_utc has the calendar year"
+    )
+    month: int = Field(
+        description="raw heartbeat month, 0-based (0 = January); time_utc has the calendar month"
+    )
+    day: int = Field(description="day of the month, 1-31")
+    hour: int = Field(description="hour, UTC, 0-23")
+    minute: int = Field(description="minute, 0-59")
+    second: int = Field(description="second, 0-59")
+    mode: Mode = Field(
+        description="disabled / autonomous / teleop / test, from enabled, autonomous and test"
+    )
     time_utc: str | None = Field(
         description="the heartbeat's date as sent; not the match's date unless clock_synced"
     )
@@ -406,8 +470,10 @@ class Match(_Model):
         "is more than a day from the host's clock, or the clock jumped forward later"
     )
     t_utc: str | None = Field(default=None, description="t (log time) as ISO 8601 UTC")
-    age_ms: float
-    heartbeat_ok: bool
+    age_ms: float = Field(description="log now - t, ms: how old this heartbeat is")
+    heartbeat_ok: bool = Field(
+        description="age_ms within the heartbeat timeout (100 ms) and no silence: the robot program is alive"
+    )
     tournament_name: str = Field(description="e.g. Qualification (addition to protocol v1)")
 
 
@@ -416,27 +482,33 @@ class Event(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    seq: int
-    t: float
+    seq: int = Field(description="increases by one per event; a folded repeat keeps its seq")
+    t: float = Field(description="log time it happened (s)")
     t_utc: str | None = Field(default=None, description="t as ISO 8601 UTC")
-    bus: str
+    bus: str = Field(
+        description="the bus it happened on (per-robot events: the first of their buses)"
+    )
     kind: str = Field(description="one of EVENT_KINDS; new kinds may be added")
-    severity: Severity
-    message: str
-    device: DeviceRef | None
-    match: MatchContext | None
+    severity: Severity = Field(description="critical / warning / info")
+    message: str = Field(description="what happened, in words")
+    device: DeviceRef | None = Field(description="the device it is about; null: none")
+    match: MatchContext | None = Field(
+        description="the match state when it happened; null: no heartbeat yet"
+    )
 
 
 class Alarm(_Model):
     key: str = Field(description="stable while the condition holds")
-    kind: str
-    severity: Severity
-    since: float
+    kind: str = Field(description="the event kind that raised it")
+    severity: Severity = Field(description="critical / warning / info")
+    since: float = Field(description="log time the condition began (s)")
     since_utc: str | None = Field(default=None, description="since as ISO 8601 UTC")
-    bus: str
-    message: str
-    device: DeviceRef | None
-    match: MatchContext | None
+    bus: str = Field(description="the bus it is on")
+    message: str = Field(description="what is wrong, in words")
+    device: DeviceRef | None = Field(description="the device it is about; null: none")
+    match: MatchContext | None = Field(
+        description="the match state when it began; null: no heartbeat yet"
+    )
 
 
 # ---------------------------------------------------------------- sources
@@ -446,7 +518,7 @@ class Alarm(_Model):
 class BusDetails(_Model):
     """A live bus opened through python-can (socketcan, slcan, socketcand, virtual, ...)."""
 
-    type: Literal["bus"] = "bus"
+    type: Literal["bus"] = Field(default="bus", description="tag: bus")
     interface: str = Field(description="the python-can interface, e.g. socketcan")
     channel: str = Field(description="e.g. can_s0, /dev/ttyACM0")
     bitrate: int | None = Field(description="the CAN bit rate asked for; null: the interface's")
@@ -455,9 +527,9 @@ class BusDetails(_Model):
 class SlcanDetails(_Model):
     """Our own fast slcan reader (``slcanfast:``): the adapter's counters."""
 
-    type: Literal["slcanfast"] = "slcanfast"
+    type: Literal["slcanfast"] = Field(default="slcanfast", description="tag: slcanfast")
     channel: str = Field(description="the serial port or pyserial URL")
-    bitrate: int
+    bitrate: int = Field(description="the CAN bit rate the adapter was opened at")
     adapter_errors: int = Field(description="BEL replies: a refused command or an adapter fault")
     dropped_frames: int = Field(description="frames read but dropped: the server fell behind")
     timestamped: int = Field(description="frames that carried the adapter's own timestamp")
@@ -466,7 +538,7 @@ class SlcanDetails(_Model):
 class ReplayDetails(_Model):
     """A recorded log played as if live: this screen shows the past."""
 
-    type: Literal["replay"] = "replay"
+    type: Literal["replay"] = Field(default="replay", description="tag: replay")
     file: str = Field(description="the log's file name (no folder)")
     speed: float = Field(
         description="1 = real time, 10 = ten times faster, 0 = as fast as possible"
@@ -486,7 +558,7 @@ class ReplayDetails(_Model):
 class DemoDetails(_Model):
     """The built-in simulated robot: nothing on screen is a real robot."""
 
-    type: Literal["demo"] = "demo"
+    type: Literal["demo"] = Field(default="demo", description="tag: demo")
     speed: float = Field(description="simulated seconds per wall second")
 
 
@@ -496,13 +568,15 @@ SourceDetails = Annotated[
 
 
 class Source(_Model):
-    name: str
+    name: str = Field(
+        description="the source as given on the command line, e.g. can_s0 or the log's path"
+    )
     kind: str = Field(description="replay, demo, slcanfast, or the python-can interface")
-    status: SourceStatusName
-    frames: int
-    bad_lines: int
-    errors: int
-    last_error: str | None
+    status: SourceStatusName = Field(description="waiting / connecting / active / error / stopped")
+    frames: int = Field(description="frames it delivered since the start")
+    bad_lines: int = Field(description="input it could not parse, counted and skipped")
+    errors: int = Field(description="read errors since the start (each retried)")
+    last_error: str | None = Field(description="the latest error in words; null: none")
     details: SourceDetails | None = Field(
         description="what this kind of source adds (tagged by type); null: nothing"
     )
@@ -511,26 +585,30 @@ class Source(_Model):
 class FrameRow(_Model):
     """cansniffer-style row: one per bus + arbitration id."""
 
-    bus: str
-    id: int
-    extended: bool
-    dlc: int
-    data: str
+    bus: str = Field(description="the bus")
+    id: int = Field(description="arbitration id (11- or 29-bit)")
+    extended: bool = Field(description="a 29-bit id")
+    dlc: int = Field(description="payload length, bytes")
+    data: str = Field(description="latest payload, lower-case hex")
     changed: list[int] = Field(description="byte indexes that differ from the previous payload")
-    period_ms: float | None
-    count: int
-    last_t: float
-    error: bool
-    fd: bool
+    period_ms: float | None = Field(
+        description="median interval between its frames, ms; null before two"
+    )
+    count: int = Field(description="frames of this id since the start")
+    last_t: float = Field(description="log time of its latest frame (s)")
+    error: bool = Field(description="an error frame")
+    fd: bool = Field(description="a CAN FD frame")
 
 
 class FrameRowPatch(_Model):
     """A row this client already holds: its key (bus, id, extended) and the fields that
     changed since the row was last sent to this client."""
 
-    bus: str
-    id: int
-    extended: bool
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_described_as(FrameRow))
+
+    bus: str = Field(description="which row: bus, id and extended are its key")
+    id: int = Field(description="arbitration id (11- or 29-bit), part of the row's key")
+    extended: bool = Field(description="a 29-bit id, part of the row's key")
     dlc: int | MISSING = MISSING
     data: str | MISSING = MISSING
     changed: list[int] | MISSING = MISSING
@@ -547,12 +625,16 @@ def _absent(value: object) -> bool:
 
 
 class Hello(_Model):
-    type: Literal["hello"] = "hello"
-    server: Literal["canwatch"] = "canwatch"
-    version: str
-    protocol: Literal[2] = PROTOCOL_VERSION
-    spec_revision: str
-    delta_hz: float
+    type: Literal["hello"] = Field(default="hello", description="tag: hello")
+    server: Literal["canwatch"] = Field(default="canwatch", description="always canwatch")
+    version: str = Field(description="the server's version")
+    protocol: Literal[2] = Field(
+        default=PROTOCOL_VERSION, description="protocol version (2: device patches)"
+    )
+    spec_revision: str = Field(
+        description="revision of the shared FRC spec tables the server decodes with"
+    )
+    delta_hz: float = Field(description="deltas per second the server sends")
     instance: str = Field(
         default="",
         description="random per server start: a dashboard that reconnects to another "
@@ -561,14 +643,16 @@ class Hello(_Model):
 
 
 class Snapshot(_Model):
-    type: Literal["snapshot"] = "snapshot"
-    seq: int
+    type: Literal["snapshot"] = Field(default="snapshot", description="tag: snapshot")
+    seq: int = Field(
+        description="+1 per snapshot or delta sent to this client: deltas go on from it"
+    )
     t: float | None = Field(description="log time now; null before the first frame")
-    sources: list[Source]
-    buses: list[Bus]
-    devices: list[Device]
-    match: list[Match]
-    alarms: list[Alarm]
+    sources: list[Source] = Field(description="every source")
+    buses: list[Bus] = Field(description="every bus heard")
+    devices: list[Device] = Field(description="every device, roster devices never heard as missing")
+    match: list[Match] = Field(description="the latest heartbeat of each bus that has one")
+    alarms: list[Alarm] = Field(description="the active alarms")
     events: list[Event] = Field(description="the newest 200 of the server's event history")
     events_held: int = Field(
         description="events in the server's history now (GET /api/events reads them)"
@@ -588,13 +672,15 @@ def _zero(value: object) -> bool:
 
 
 class Delta(_Model):
-    type: Literal["delta"] = "delta"
-    seq: int
-    t: float | None
+    type: Literal["delta"] = Field(default="delta", description="tag: delta")
+    seq: int = Field(
+        description="+1 per snapshot or delta sent to this client; a gap: ask for a snapshot (resync)"
+    )
+    t: float | None = Field(description="log time now; null before the first frame")
     sources: list[Source] | SkipJsonSchema[None] = Field(
         default=None, exclude_if=_absent, description="left out when no source changed"
     )
-    buses: list[Bus]
+    buses: list[Bus] = Field(description="buses that changed (replace by name)")
     devices: list[Device] = Field(
         description="devices this delta stream has not carried before, in full (replace by key)"
     )
@@ -602,7 +688,7 @@ class Delta(_Model):
         description="devices already carried: only what changed since their previous "
         "broadcast (merge by key)"
     )
-    match: list[Match]
+    match: list[Match] = Field(description="heartbeats that changed (replace by bus)")
     alarms: list[Alarm] | None = Field(description="the complete active list when it changed")
     events: list[Event] = Field(description="new events, and folded ones again (same seq)")
     clocks: dict[str, float] = Field(
@@ -620,15 +706,19 @@ class Delta(_Model):
 class Subscription(_Model):
     """Exactly one of the two; the other is left out of the message."""
 
-    bus: str | SkipJsonSchema[None] = Field(default=None, exclude_if=_absent)
-    device_key: str | SkipJsonSchema[None] = Field(default=None, exclude_if=_absent)
+    bus: str | SkipJsonSchema[None] = Field(
+        default=None, exclude_if=_absent, description="every frame row of this bus"
+    )
+    device_key: str | SkipJsonSchema[None] = Field(
+        default=None, exclude_if=_absent, description="the frame rows of this device"
+    )
 
 
 class Frames(_Model):
-    type: Literal["frames"] = "frames"
+    type: Literal["frames"] = Field(default="frames", description="tag: frames")
     seq: int = Field(description="counts frames messages to this client (its own sequence)")
-    t: float | None
-    subscription: Subscription
+    t: float | None = Field(description="log time now; null before the first frame")
+    subscription: Subscription = Field(description="what these rows are of")
     rows: list[FrameRow | FrameRowPatch] = Field(
         description="rows new to this client whole, the others as patches (merge by "
         "bus + id + extended)"
@@ -636,12 +726,12 @@ class Frames(_Model):
 
 
 class Pong(_Model):
-    type: Literal["pong"] = "pong"
+    type: Literal["pong"] = Field(default="pong", description="tag: pong, the answer to ping")
 
 
 class ErrorMessage(_Model):
-    type: Literal["error"] = "error"
-    message: str
+    type: Literal["error"] = Field(default="error", description="tag: error")
+    message: str = Field(description="what was wrong with the client's message")
 
 
 ServerMessage = Annotated[
@@ -655,21 +745,28 @@ class _ClientModel(BaseModel):
 
 
 class SubscribeRequest(_ClientModel):
-    type: Literal["subscribe"]
-    bus: str | None = Field(default=None, min_length=1, max_length=64)
-    device_key: str | None = Field(default=None, min_length=1, max_length=128)
+    type: Literal["subscribe"] = Field(description="tag: subscribe")
+    bus: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=64,
+        description="frame rows of this bus (or device_key)",
+    )
+    device_key: str | None = Field(
+        default=None, min_length=1, max_length=128, description="frame rows of this device (or bus)"
+    )
 
 
 class UnsubscribeRequest(_ClientModel):
-    type: Literal["unsubscribe"]
+    type: Literal["unsubscribe"] = Field(description="tag: unsubscribe: no more frames messages")
 
 
 class ResyncRequest(_ClientModel):
-    type: Literal["resync"]
+    type: Literal["resync"] = Field(description="tag: resync: send a fresh snapshot")
 
 
 class PingRequest(_ClientModel):
-    type: Literal["ping"]
+    type: Literal["ping"] = Field(description="tag: ping: the server answers pong")
 
 
 ClientMessage = Annotated[
@@ -680,10 +777,10 @@ ClientMessage = Annotated[
 
 # ---------------------------------------------------------------- REST
 class Recording(_Model):
-    name: str
+    name: str = Field(description="file name in the recordings folder")
     size: int = Field(description="bytes on disk")
-    frames: int
-    active: bool
+    frames: int = Field(description="frames written")
+    active: bool = Field(description="being written now")
     error: str | None = Field(default=None, description="why it stopped early, if it did")
 
 
@@ -691,9 +788,9 @@ class HistoryBound(_Model):
     """One of the server's bounded histories: what it holds now, its limit, and how much
     it let go (oldest first) since the server started."""
 
-    held: int
-    limit: int
-    dropped: int
+    held: int = Field(description="entries held now")
+    limit: int = Field(description="entries held at most")
+    dropped: int = Field(description="entries let go (oldest first) since the start")
 
 
 class ConnectionCounts(_Model):
@@ -708,18 +805,20 @@ class ConnectionCounts(_Model):
 
 
 class Health(_Model):
-    status: Literal["ok"] = "ok"
-    server: Literal["canwatch"] = "canwatch"
-    version: str
-    protocol: Literal[2] = PROTOCOL_VERSION
-    spec_revision: str
-    uptime_s: float
+    status: Literal["ok"] = Field(default="ok", description="always ok when the server answers")
+    server: Literal["canwatch"] = Field(default="canwatch", description="always canwatch")
+    version: str = Field(description="the server's version")
+    protocol: Literal[2] = Field(
+        default=PROTOCOL_VERSION, description="protocol version of its WebSocket"
+    )
+    spec_revision: str = Field(description="revision of the shared FRC spec tables")
+    uptime_s: float = Field(description="seconds since the server started (wall clock)")
     t: float | None = Field(description="log time now")
     t_utc: str | None = Field(default=None, description="t as ISO 8601 UTC")
     clients: int = Field(description="WebSocket clients connected")
     frames: int = Field(description="frames processed since start")
-    sources: list[Source]
-    recording: Recording | None
+    sources: list[Source] = Field(description="every source")
+    recording: Recording | None = Field(description="the recording being written; null: none")
     instance: str = Field(default="", description="random per server start (as in hello)")
     token_required: bool = Field(
         default=False,
@@ -741,22 +840,22 @@ class Health(_Model):
 class RawFrame(_Model):
     """One received frame from the recent-frames ring."""
 
-    t: float
+    t: float = Field(description="frame timestamp, log time (s)")
     t_utc: str | None = Field(default=None, description="t as ISO 8601 UTC")
-    bus: str
-    id: int
+    bus: str = Field(description="the bus")
+    id: int = Field(description="arbitration id (11- or 29-bit)")
     id_hex: str = Field(default="", description="id as hex: 0x0205B841 (29-bit), 0x123 (11-bit)")
-    extended: bool
-    dlc: int
-    data: str
-    error: bool
-    remote: bool
-    fd: bool
-    brs: bool
+    extended: bool = Field(description="a 29-bit id")
+    dlc: int = Field(description="payload length, bytes")
+    data: str = Field(description="payload, lower-case hex")
+    error: bool = Field(description="an error frame")
+    remote: bool = Field(description="a remote (RTR) frame")
+    fd: bool = Field(description="a CAN FD frame")
+    brs: bool = Field(description="CAN FD bit rate switch")
 
 
 class ErrorResponse(_Model):
-    detail: str
+    detail: str = Field(description="what was wrong, in one line")
 
 
 def protocol_json_schema() -> dict[str, Any]:

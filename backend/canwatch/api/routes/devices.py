@@ -60,10 +60,15 @@ def resolve_code(
 @router.get("/api/devices", response_model=list[protocol.Device], responses=NOT_FOUND)
 def list_devices(
     runtime: RuntimeDep,
-    bus: Annotated[str | None, Query(max_length=64)] = None,
+    bus: Annotated[
+        str | None, Query(max_length=64, description="only this bus, e.g. can_s0")
+    ] = None,
     manufacturer: Annotated[str | None, Query(max_length=64, description="number or name")] = None,
     device_type: Annotated[str | None, Query(max_length=64, description="number or name")] = None,
-    status_: Annotated[protocol.DeviceStatus | None, Query(alias="status")] = None,
+    status_: Annotated[
+        protocol.DeviceStatus | None,
+        Query(alias="status", description="only devices in this status"),
+    ] = None,
 ) -> list[dict[str, Any]]:
     spec = runtime.spec
     mfr = (
@@ -95,10 +100,10 @@ def list_devices(
 )
 def get_device(
     runtime: RuntimeDep,
-    bus: Annotated[str, Path(max_length=64)],
-    device_type: Annotated[int, Path(ge=0, le=31)],
-    manufacturer: Annotated[int, Path(ge=0, le=255)],
-    device_number: Annotated[int, Path(ge=0, le=63)],
+    bus: Annotated[str, Path(max_length=64, description="the bus, e.g. can_s0")],
+    device_type: Annotated[int, Path(ge=0, le=31, description="FRC device type, 0-31")],
+    manufacturer: Annotated[int, Path(ge=0, le=255, description="FRC manufacturer id, 0-255")],
+    device_number: Annotated[int, Path(ge=0, le=63, description="the CAN id set on it, 0-63")],
 ) -> dict[str, Any]:
     key = f"{bus}/{device_type}/{manufacturer}/{device_number}"
     device = runtime.device_by_key(key)

@@ -52,8 +52,12 @@ def events(
     runtime: RuntimeDep,
     response: Response,
     since: Annotated[float | None, Query(allow_inf_nan=False, description="log time, s")] = None,
-    kind: Annotated[protocol.EventKind | None, Query()] = None,
-    limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
+    kind: Annotated[
+        protocol.EventKind | None, Query(description="only events of this kind")
+    ] = None,
+    limit: Annotated[
+        int, Query(ge=1, le=10_000, description="at most this many, the newest")
+    ] = 1000,
 ) -> list[dict[str, Any]]:
     history = runtime.monitor.events
     held = history.sorted_by_time()

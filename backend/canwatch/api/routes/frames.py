@@ -56,9 +56,13 @@ def parse_arbitration_id(text: str) -> int:
 def frames(
     runtime: RuntimeDep,
     response: Response,
-    bus: Annotated[str | None, Query(max_length=64)] = None,
+    bus: Annotated[
+        str | None, Query(max_length=64, description="only this bus, e.g. can_s0")
+    ] = None,
     id: Annotated[str | None, Query(max_length=16, description="hex 0x... or decimal")] = None,
-    limit: Annotated[int, Query(ge=1, le=10_000)] = 100,
+    limit: Annotated[
+        int, Query(ge=1, le=10_000, description="at most this many, the newest")
+    ] = 100,
 ) -> list[dict[str, Any]]:
     arb = parse_arbitration_id(id) if id is not None else None
     # one more than asked: whether more matched is then known without a second pass

@@ -137,10 +137,10 @@ class ExportFormatInfo(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    format: ExportFormat
+    format: ExportFormat = Field(description="the value of ?to=, as canwatch export --to")
     suffix: str = Field(description="end of the downloaded file's name, e.g. .wpilog")
-    media_type: str
-    description: str
+    media_type: str = Field(description="the download's Content-Type")
+    description: str = Field(description="what the format is and what reads it, in words")
     available: bool = Field(description="false when the server lacks what the format needs")
 
 
@@ -201,7 +201,10 @@ def export_formats() -> list[ExportFormatInfo]:
     responses={200: {"content": {"text/plain": {}}}, 404: {"model": protocol.ErrorResponse}},
 )
 def download_recording(
-    runtime: RuntimeDep, name: Annotated[str, Path(min_length=1, max_length=255)]
+    runtime: RuntimeDep,
+    name: Annotated[
+        str, Path(min_length=1, max_length=255, description="file name in the recordings folder")
+    ],
 ) -> FileResponse:
     # looked up in the listing, never joined onto the directory as given
     info = runtime.recordings.find(name)
@@ -369,7 +372,9 @@ async def export_recording(
     request: Request,
     runtime: RuntimeDep,
     settings: SettingsDep,
-    name: Annotated[str, Path(min_length=1, max_length=255)],
+    name: Annotated[
+        str, Path(min_length=1, max_length=255, description="file name in the recordings folder")
+    ],
     to: Annotated[ExportFormat, Query(description="what to convert to, as canwatch export --to")],
 ) -> Response:
     """A finished recording converted like ``canwatch export NAME --to TO``."""
