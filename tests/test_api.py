@@ -522,6 +522,21 @@ def test_every_schema_field_and_parameter_has_a_description(tmp_path: Path) -> N
         if not str(p.get("description", "")).strip()
     ]
     assert parameters == []
+    # every time a REST object carries is also ISO 8601 UTC, every id also hex; the
+    # WebSocket's per-tick stream objects (log "now" of a message, the frame rows sent
+    # up to 10 times a second per id) carry the numbers only
+    stream_only = {"Snapshot", "Delta", "Frames", "FrameRow", "FrameRowPatch"}
+    times = {"t", "since", "last_t", "first_seen", "last_seen", "polled_at"}
+    ids = {"id", "api_id", "arbitration_id"}
+    unpaired = [
+        f"{name}.{field}"
+        for name, schema in protocol_defs.items()
+        if name not in stream_only
+        for field in schema.get("properties", {})
+        if (field in times and f"{field}_utc" not in schema["properties"])
+        or (field in ids and f"{field}_hex" not in schema["properties"])
+    ]
+    assert unpaired == []
     # a patch's field says what its whole object's does, and that absent = unchanged
     patch = protocol_defs["DevicePatch"]["properties"]["label"]["description"]
     assert patch.startswith("how teams say it") and patch.endswith("(left out: unchanged)")

@@ -873,6 +873,32 @@ def test_unit_lookup() -> None:
     assert one_signal(0, 8, "little_endian").units() == {}
 
 
+#: A physical quantity by its name; analog sensors read what the sensor wired to them
+#: measures (their unit is the team's conversion), so no unit is claimed for them.
+QUANTITY_WORDS = ("velocity", "position", "current", "voltage", "temperature", "angle")
+UNIT_DEPENDS_ON_SENSOR = {"analog_velocity", "analog_position"}
+
+
+def test_every_physical_quantity_in_the_frame_specs_has_a_unit() -> None:
+    """Issue 16: "velocity/position without units". Every signal of the shipped frame
+    specs that names a physical quantity says its unit (the dashboard and REST show it)."""
+    without = [
+        f"{path.name}:{frame['name']}.{signal['name']}"
+        for path in sorted((shared_dir() / "frc" / "frames").glob("*.json"))
+        for frame in json.loads(path.read_text())["frames"]
+        for signal in frame["signals"]
+        if signal.get("type") != "bool"
+        and any(word in signal["name"] for word in QUANTITY_WORDS)
+        and signal["name"] not in UNIT_DEPENDS_ON_SENSOR
+        and not signal.get("unit")
+    ]
+    assert without == []
+    assert REG.units(2, 5, 0x2E4) == {
+        "external_encoder_velocity": "rpm",
+        "external_encoder_position": "rot",
+    }
+
+
 def test_a_big_frame_decodes_the_same_every_time() -> None:
     """The PDH's 18-signal frame, decoded 2,000 times (its speed is measured in
     bench/pipeline_bench.py, never asserted here): the same values every time."""
