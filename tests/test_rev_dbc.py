@@ -19,7 +19,7 @@ from canwatch.decode.signals import load_frame_specs
 
 REV_DBC = Path(__file__).parent / "fixtures" / "rev" / "spark.status.public.dbc"
 FW25 = "SPARK (fw 25+)"
-UNITS = {"degC": "C"}  # REV's unit names -> canwatch's
+UNITS = {"degC": "°C"}  # REV's unit names -> canwatch's (as people write them)
 
 
 def rev_messages() -> list[object]:
