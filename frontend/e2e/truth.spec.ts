@@ -189,6 +189,47 @@ test.describe('a 1.5 s dropout stays a problem', () => {
   });
 });
 
+test.describe('a looped replay at speed', () => {
+  test.use({ viewport: { width: 1280, height: 800 } });
+  let server: Backend;
+  test.beforeAll(async () => {
+    // 10 s of log at x2: a pass every 5 s; motor #3 drops out 6 s into each pass
+    const log = writeLog(LOG_DIR, 'e2e-loop.log', { durationS: 10 });
+    server = await startBackend({ log, logDir: LOG_DIR, outName: 'backend-loop.log', speed: 2, extraArgs: ['--loop'] });
+  });
+  test.afterAll(async () => server?.stop());
+
+  test('the REPLAY badge reads file, speed, position / length and the loop; event times are log positions', async ({ page }) => {
+    await openAt(page, server.url, 'alarms');
+    const badge = page.getByTestId('replay-badge');
+    await expect(badge).toContainText('REPLAY');
+    await expect(badge).toContainText('e2e-loop.log');
+    const detail = page.getByTestId('replay-detail');
+    // e.g. "×2 · 0:03.4 / 0:10.0 · loop 2": the pass number grows as the log starts again
+    await expect
+      .poll(
+        async () => {
+          const m = /^×2 · (\d+):(\d\d\.\d) \/ 0:(?:09\.9|10\.0) · loop (\d+)$/.exec(((await detail.textContent()) ?? '').trim());
+          return m ? Number(m[3]) : -1;
+        },
+        { timeout: 40_000, intervals: [500] },
+      )
+      .toBeGreaterThanOrEqual(2);
+    const position = /· (\d+):(\d\d\.\d) \//.exec((await detail.textContent()) ?? '');
+    expect(position).not.toBeNull();
+    expect(Number(position![1]) * 60 + Number(position![2])).toBeLessThanOrEqual(10);
+    // the dropout of a later pass is listed at its position in the log and its loop,
+    // never at a wall-clock time that the next pass would contradict
+    const offline = page.getByTestId('event-item').filter({ hasText: 'offline' });
+    await expect(offline.first()).toBeVisible({ timeout: 30_000 });
+    const times = await page.locator('[data-testid="event-item"] .at').allTextContents();
+    expect(times.length).toBeGreaterThan(0);
+    for (const at of times) expect(at.trim(), 'an event time in a replay').toMatch(/^\d+:\d\d\.\d, loop \d+$/);
+    await expect(page.getByTestId('heartbeat-note')).toHaveText('replay');
+    await shot(page, 'desktop-replay-loop');
+  });
+});
+
 test.describe('a server that needs its token', () => {
   test.use({ viewport: { width: 1280, height: 800 } });
   let server: Backend;
