@@ -22,6 +22,7 @@ RATE_WINDOWS = 5  # a device's frames/s: the mean of its last 5 one-second windo
 SPECIAL_HEARTBEAT = 1
 SPECIAL_BROADCAST = 2
 SPECIAL_PENDING = 3
+SPECIAL_INFO = 4  # the controller's system information packet (2027 proposal)
 
 
 def _nothing_cached(data: bytes) -> int:

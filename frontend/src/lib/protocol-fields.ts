@@ -88,7 +88,7 @@ const ALARM = [
 const SOURCE = [
   'name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last_error', 'details',
 ] as const; // prettier-ignore
-const BUS_DETAILS = ['type', 'interface', 'channel', 'bitrate'] as const;
+const BUS_DETAILS = ['type', 'interface', 'channel', 'bitrate', 'dropped_frames'] as const;
 const SLCAN_DETAILS = [
   'type', 'channel', 'bitrate', 'adapter_errors', 'dropped_frames', 'timestamped',
 ] as const; // prettier-ignore
