@@ -35,6 +35,7 @@ from canwatch.sources.demo import (
     DemoSource,
     write_demo_log,
 )
+from canwatch.sources.demo import robot as demo_robot
 from canwatch.spec import load_spec
 
 T0 = DEFAULT_START_TIME
@@ -479,26 +480,43 @@ async def test_demo_source_yields_live_frames_and_cancels() -> None:
     assert heartbeat_utc(hb, dt.datetime.now(dt.UTC).year) is not None
 
 
-async def test_demo_source_speed_scales_log_time() -> None:
-    """Speed 5 against speed 1, side by side in one event loop: a loaded machine
-    delays both alike, so the ratio of their log spans holds (no wall-clock bound)."""
-    fast, real = DemoSource(speed=5.0), DemoSource(speed=1.0)
-    got_fast: list[Frame] = []
-    got_real: list[Frame] = []
-    tasks = [
-        asyncio.create_task(fast.run(got_fast.extend)),
-        asyncio.create_task(real.run(got_real.extend)),
-    ]
-    while len(got_real) < 2 or got_real[-1].timestamp - got_real[0].timestamp < 0.4:
-        await asyncio.sleep(0.02)
-    for task in tasks:
-        task.cancel()
-    for task in tasks:
-        with pytest.raises(asyncio.CancelledError):
-            await asyncio.wait_for(task, timeout=2.0)
-    span_fast = got_fast[-1].timestamp - got_fast[0].timestamp
-    span_real = got_real[-1].timestamp - got_real[0].timestamp
-    assert 3.5 * span_real < span_fast < 6.5 * span_real  # 5x
+class _SteppedClock:
+    """The demo source's clock, 20 ms further at each reading: its pacing without the
+    machine's load (side by side on the real clock, a starved 2-core machine let the
+    5x source fall behind, 2.6x instead of 5x)."""
+
+    def __init__(self) -> None:
+        self.readings = 0
+
+    def monotonic(self) -> float:
+        self.readings += 1
+        return 1000.0 + 0.02 * self.readings
+
+    def time(self) -> float:
+        return 1_739_380_000.0
+
+
+async def _log_span(monkeypatch: pytest.MonkeyPatch, speed: float, readings: int) -> float:
+    """Log seconds a demo source at ``speed`` delivers over ``readings`` clock steps."""
+    clock = _SteppedClock()
+    monkeypatch.setattr(demo_robot, "time", clock)
+    got: list[Frame] = []
+    task = asyncio.create_task(DemoSource(speed=speed, tick_s=0.001).run(got.extend))
+    while clock.readings < readings and not task.done():
+        await asyncio.sleep(0.001)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    return got[-1].timestamp - got[0].timestamp
+
+
+async def test_demo_source_speed_scales_log_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Speed 5 against speed 1 over the same 40 steps of its clock (0.8 s at speed 1):
+    five times the log time (no wall-clock bound, no race with the machine's load)."""
+    span_real = await _log_span(monkeypatch, 1.0, 40)
+    span_fast = await _log_span(monkeypatch, 5.0, 40)
+    assert span_real > 0.5
+    assert 4.5 * span_real < span_fast < 5.5 * span_real  # 5x
 
 
 def test_demo_source_rejects_bad_speed() -> None:
