@@ -8,6 +8,7 @@ import type {
   Alarm,
   Bus,
   BusErrors,
+  BusController,
   BusHealth,
   DeltaMsg,
   Device,
@@ -23,12 +24,15 @@ import type {
   MatchContext,
   SnapshotMsg,
   DriverStationCounters,
+  LoadWindow,
   Source,
   BusDetails,
   SlcanDetails,
   ReplayDetails,
   DemoDetails,
 } from './protocol';
+import type { BusLoadHistory } from './bus-history';
+import type { RecordingInfo } from './recordings';
 
 type Exactly<T, L extends readonly PropertyKey[]> = [Exclude<keyof T, L[number]>] extends [never]
   ? [Exclude<L[number], keyof T>] extends [never]
@@ -40,15 +44,15 @@ const check = <T extends true>(): T | undefined => undefined;
 const DEVICE_REF = ['key', 'bus', 'device_type', 'manufacturer', 'device_number', 'name', 'label'] as const;
 const MATCH_CONTEXT = ['mode', 'match_number', 'match_time', 'tournament_type'] as const;
 const DEVICE_API = [
-  'api_id', 'api_class', 'api_index', 'direction', 'evidence', 'frames', 'period_ms', 'rate_hz',
-  'last_data', 'last_t',
-  'arbitration_id', 'signals', 'units', 'expected_period_ms', 'load_share',
+  'api_id', 'api_id_hex', 'api_class', 'api_index', 'direction', 'evidence', 'frames', 'period_ms',
+  'rate_hz', 'last_data', 'last_t', 'last_t_utc', 'arbitration_id', 'arbitration_id_hex', 'signals',
+  'units', 'expected_period_ms', 'load_share',
 ] as const; // prettier-ignore
 const DEVICE = [
   'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
   'device_number', 'name', 'model', 'label', 'status', 'frames', 'host_frames', 'first_seen',
-  'last_seen',
-  'frames_per_s', 'outages', 'longest_outage_ms', 'apis', 'load_share',
+  'first_seen_utc', 'last_seen', 'last_seen_utc', 'frames_per_s', 'outages', 'longest_outage_ms',
+  'apis', 'load_share', 'offline_after_ms',
 ] as const; // prettier-ignore
 /** A patch has every field of its object (all but the key optional). */
 const DEVICE_API_PATCH = DEVICE_API;
@@ -56,22 +60,31 @@ const DEVICE_PATCH = DEVICE;
 const BUS_ERRORS = ['bus_error', 'bus_off', 'controller', 'other'] as const;
 const DRIVER_STATION = ['bus_off', 'tx_full', 'receive', 'transmit'] as const;
 const BUS_HEALTH = [
-  'interface', 'status', 'error', 'polled_at', 'state', 'driver_station', 'tec', 'rec', 'restarts',
+  'interface', 'status', 'error', 'polled_at', 'polled_at_utc', 'state', 'driver_station', 'tec', 'rec', 'restarts',
   'rx_dropped', 'rx_overruns', 'bus_errors', 'error_warning', 'error_passive', 'up', 'bitrate',
   'restart_ms',
 ] as const; // prettier-ignore
+const BUS_CONTROLLER = [
+  'state', 'since', 'since_utc', 'reason', 'meaning', 'tec', 'rec', 'source',
+] as const; // prettier-ignore
+const LOAD_WINDOW = ['t', 't_utc', 'utilization', 'frames', 'error_frames', 'bus_off'] as const;
+/** REST-only objects the dashboard reads (lib/bus-history, lib/recordings). */
+const BUS_LOAD_HISTORY = ['bus', 'interval_s', 'windows', 'dropped'] as const;
+const RECORDING = ['name', 'size', 'frames', 'active', 'error'] as const;
 const BUS = [
   'name', 'frames', 'error_frames', 'frames_per_s', 'utilization', 'utilization_peak', 'bitrate',
-  'errors', 'state', 'health',
+  'errors', 'state', 'health', 'controller', 'load_threshold', 'window',
 ] as const; // prettier-ignore
 const MATCH = [
   't', 'bus', 'match_time', 'match_number', 'replay_number', 'red_alliance', 'enabled',
   'autonomous', 'test', 'watchdog', 'tournament_type', 'year', 'month', 'day', 'hour', 'minute',
-  'second', 'mode', 'time_utc', 'clock_synced', 'age_ms', 'heartbeat_ok', 'tournament_name',
+  'second', 'mode', 'time_utc', 't_utc', 'clock_synced', 'age_ms', 'heartbeat_ok', 'tournament_name',
 ] as const; // prettier-ignore
 /** Event's named fields; kind-specific extras ride along. */
-const EVENT = ['seq', 't', 'bus', 'kind', 'severity', 'message', 'device', 'match'] as const;
-const ALARM = ['key', 'kind', 'severity', 'since', 'bus', 'message', 'device', 'match'] as const;
+const EVENT = ['seq', 't', 't_utc', 'bus', 'kind', 'severity', 'message', 'device', 'match'] as const;
+const ALARM = [
+  'key', 'kind', 'severity', 'since', 'since_utc', 'bus', 'message', 'device', 'match',
+] as const; // prettier-ignore
 const SOURCE = [
   'name', 'kind', 'status', 'frames', 'bad_lines', 'errors', 'last_error', 'details',
 ] as const; // prettier-ignore
@@ -87,8 +100,10 @@ const FRAME_ROW = [
   'bus', 'id', 'extended', 'dlc', 'data', 'changed', 'period_ms', 'count', 'last_t', 'error', 'fd',
 ] as const; // prettier-ignore
 const FRAME_ROW_PATCH = FRAME_ROW;
-const HELLO = ['type', 'server', 'version', 'protocol', 'spec_revision', 'delta_hz'] as const;
-const MESSAGE_STATE = ['type', 'seq', 't', 'sources', 'buses', 'devices', 'match', 'alarms', 'events'] as const;
+const HELLO = ['type', 'server', 'version', 'protocol', 'spec_revision', 'delta_hz', 'instance'] as const;
+const MESSAGE_STATE = [
+  'type', 'seq', 't', 'sources', 'buses', 'devices', 'match', 'alarms', 'events', 'clocks',
+] as const; // prettier-ignore
 const SNAPSHOT = [...MESSAGE_STATE, 'events_held', 'events_dropped'] as const;
 const DELTA = [...MESSAGE_STATE, 'device_patches', 'events_not_sent'] as const;
 const FRAMES = ['type', 'seq', 't', 'subscription', 'rows'] as const;
@@ -102,6 +117,10 @@ check<Exactly<DevicePatch, typeof DEVICE_PATCH>>();
 check<Exactly<BusErrors, typeof BUS_ERRORS>>();
 check<Exactly<DriverStationCounters, typeof DRIVER_STATION>>();
 check<Exactly<BusHealth, typeof BUS_HEALTH>>();
+check<Exactly<BusController, typeof BUS_CONTROLLER>>();
+check<Exactly<LoadWindow, typeof LOAD_WINDOW>>();
+check<Exactly<BusLoadHistory, typeof BUS_LOAD_HISTORY>>();
+check<Exactly<RecordingInfo, typeof RECORDING>>();
 check<Exactly<Bus, typeof BUS>>();
 check<Exactly<Match, typeof MATCH>>();
 check<Exactly<Alarm, typeof ALARM>>();
@@ -128,6 +147,10 @@ export const PROTOCOL_FIELDS: Record<string, readonly string[]> = {
   BusErrors: BUS_ERRORS,
   DriverStationCounters: DRIVER_STATION,
   BusHealth: BUS_HEALTH,
+  BusController: BUS_CONTROLLER,
+  LoadWindow: LOAD_WINDOW,
+  BusLoadHistory: BUS_LOAD_HISTORY,
+  Recording: RECORDING,
   Bus: BUS,
   Match: MATCH,
   Event: EVENT,
