@@ -663,6 +663,9 @@ def clear_memo() -> None:
     _headers.clear()
 
 
+_ERR_BUSOFF = 0x040  # the bus-off class bit of a SocketCAN error frame (decode/errors.py)
+
+
 # ---------------------------------------------------------------- load windows
 @dataclass(frozen=True, slots=True)
 class LoadWindow:
@@ -679,6 +682,8 @@ class LoadWindow:
     utilization: float
     frames: int
     overloaded: bool = False
+    error_frames: int = 0  # error frames reported in the window (no bits on the wire)
+    bus_off: bool = False  # one of them said bus-off
 
 
 class BusLoadMeter:
@@ -702,7 +707,10 @@ class BusLoadMeter:
         "_last",
         "_nominal_rate",
         "_window",
+        "bus_off",
+        "closed",
         "data_bits",
+        "error_frames",
         "frames",
         "nominal_bits",
         "window_end",
@@ -727,6 +735,11 @@ class BusLoadMeter:
         self.nominal_bits = 0
         self.data_bits = 0
         self.frames = 0
+        # the open window's error frames and whether one said bus-off (the monitor
+        # counts them: error frames have no bits on the wire), for the load chart
+        self.error_frames = 0
+        self.bus_off = False
+        self.closed = 0  # windows closed so far: those not in history were dropped
 
     @property
     def nominal_bitrate(self) -> int:
@@ -750,9 +763,15 @@ class BusLoadMeter:
         return closed
 
     def add_frame(self, frame: Frame) -> list[LoadWindow]:
-        """:meth:`add` with the frame's own timestamp and :func:`frame_bits`."""
+        """:meth:`add` with the frame's own timestamp and :func:`frame_bits`; an error
+        frame is marked in its window (the monitor does the same in its hot path)."""
         nominal, data = frame_bits(frame)
-        return self.add(frame.timestamp, nominal, data)
+        closed = self.add(frame.timestamp, nominal, data)
+        if frame.is_error:
+            self.error_frames += 1
+            if frame.arbitration_id & _ERR_BUSOFF:
+                self.bus_off = True
+        return closed
 
     def advance(self, now: float) -> list[LoadWindow]:
         """Close the windows that ended at or before log time ``now``.
@@ -788,8 +807,12 @@ class BusLoadMeter:
 
     def _close(self, k: int) -> LoadWindow:
         raw = self.nominal_bits / self._nominal_rate + self.data_bits / self._data_rate
-        window = LoadWindow(float(k), min(raw, 1.0), self.frames, raw > 1.0)
-        self.nominal_bits = self.data_bits = self.frames = 0
+        window = LoadWindow(
+            float(k), min(raw, 1.0), self.frames, raw > 1.0, self.error_frames, self.bus_off
+        )
+        self.nominal_bits = self.data_bits = self.frames = self.error_frames = 0
+        self.bus_off = False
+        self.closed += 1
         self._history.append(window)
         self._last = window
         return window
@@ -803,6 +826,11 @@ class BusLoadMeter:
     def frames_per_s(self) -> int:
         """Frames in the last closed window (a 1 s window: frames per second)."""
         return self._last.frames if self._last else 0
+
+    @property
+    def last_window(self) -> LoadWindow | None:
+        """The window closed last (None before the first closes)."""
+        return self._last
 
     @property
     def peak(self) -> float:

@@ -11,8 +11,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from canwatch.timefmt import hex_id, iso_utc
+
 Severity = Literal["critical", "warning", "info"]
 SEVERITY_RANK: dict[str, int] = {"critical": 0, "warning": 1, "info": 2}
+#: Kind-specific event fields that are log times: each also goes out as ``<name>_utc``.
+_TIME_FIELDS = ("last_seen", "last_heartbeat", "first_seen")
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +90,7 @@ class Event:
         out: dict[str, Any] = {
             "seq": self.seq,
             "t": self.t,
+            "t_utc": iso_utc(self.t),
             "bus": self.bus,
             "kind": self.kind,
             "severity": self.severity,
@@ -94,6 +99,14 @@ class Event:
             "match": self.match.to_dict() if self.match else None,
         }
         out.update(self.fields)
+        # kind-specific times and ids in script-friendly forms too (docs/protocol.md)
+        for name in _TIME_FIELDS:
+            value = self.fields.get(name)
+            if isinstance(value, float | int) and not isinstance(value, bool):
+                out[f"{name}_utc"] = iso_utc(float(value))
+        arb = self.fields.get("arbitration_id")
+        if isinstance(arb, int) and not isinstance(arb, bool):
+            out["arbitration_id_hex"] = hex_id(arb, arb > 0x7FF)
         return out
 
 
@@ -114,6 +127,7 @@ class Alarm:
             "kind": self.kind,
             "severity": self.severity,
             "since": self.since,
+            "since_utc": iso_utc(self.since),
             "bus": self.bus,
             "message": self.message,
             "device": self.device.to_dict() if self.device else None,

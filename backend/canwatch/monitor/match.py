@@ -9,6 +9,7 @@ from typing import Any
 
 from canwatch.decode.heartbeat import Heartbeat, SystemInfo, heartbeat_utc
 from canwatch.spec import SpecTables
+from canwatch.timefmt import iso_utc
 
 #: Heartbeat change points kept per monitor, all buses together (a full day of changes
 #: of one robot); beyond that they are only counted (``samples_dropped``).
@@ -253,6 +254,7 @@ class BusMatch:
         if self.latest is None:
             return None
         out = self.sample(self.latest_t, self.latest)
+        out["t_utc"] = iso_utc(self.latest_t)
         if wall_now is not None:
             epoch = heartbeat_epoch(self.latest, wall_now)
             if epoch is None or abs(epoch - wall_now) > CLOCK_DAY:

@@ -1,6 +1,6 @@
 <!-- Device tables per bus, filter bar and the detail panel of the selected device. -->
 <script lang="ts">
-  import { untrack } from 'svelte';
+  import { tick, untrack } from 'svelte';
   import DeviceDetail from '../components/DeviceDetail.svelte';
   import DeviceTable from '../components/DeviceTable.svelte';
   import {
@@ -15,7 +15,8 @@
   import { trackPayloads, type PayloadView } from '../lib/payloads';
   import { useApp } from '../lib/stores/app.svelte';
 
-  const { telemetry, clock, ui } = useApp();
+  const app = useApp();
+  const { telemetry, ui, problems } = app;
 
   let filter = $state<DeviceFilter>({ text: '', status: 'all' });
   let sort = $state<DeviceSort>(DEFAULT_SORT);
@@ -23,8 +24,8 @@
   let payloads = $state.raw<ReadonlyMap<number, PayloadView>>(new Map());
   let returnFocusTo: HTMLElement | null = null;
 
-  const logNow = $derived(telemetry.logNow(clock.now));
-  const groups = $derived(groupDevices(telemetry.devices.values(), filter, sort));
+  const stale = $derived(app.live.stale);
+  const groups = $derived(groupDevices(telemetry.devices.values(), filter, sort, problems.devices));
   const counts = $derived(statusCounts(telemetry.devices.values()));
   const selected = $derived(selectedKey ? (telemetry.devices.get(selectedKey) ?? null) : null);
 
@@ -38,16 +39,24 @@
     );
   });
 
+  let returnScroll = 0;
+  let detailWrap: HTMLDivElement | undefined = $state();
+  const inPlace = () => typeof window !== 'undefined' && window.matchMedia?.('(max-width: 1099px)').matches;
+
   function open(key: string) {
     if (key !== selectedKey) payloads = new Map();
     returnFocusTo = document.activeElement as HTMLElement | null;
+    if (selectedKey === null) returnScroll = window.scrollY;
     selectedKey = key;
+    // in place of the list: bring the detail's top just under the sticky header
+    if (inPlace()) void tick().then(() => detailWrap?.scrollIntoView({ block: 'start' }));
   }
 
   function close() {
     selectedKey = null;
     payloads = new Map();
-    returnFocusTo?.focus?.();
+    if (inPlace()) requestAnimationFrame(() => window.scrollTo(0, returnScroll));
+    returnFocusTo?.focus?.({ preventScroll: true });
     returnFocusTo = null;
   }
 
@@ -62,7 +71,7 @@
 
   function countFor(v: StatusFilter): number {
     if (v === 'all') return counts.online + counts.offline + counts.unanswered + counts.missing;
-    if (v === 'problem') return counts.offline + counts.unanswered + counts.missing;
+    if (v === 'problem') return problems.devices.size;
     return counts[v];
   }
 </script>
@@ -109,7 +118,10 @@
           devices={g.devices}
           total={g.total}
           {sort}
-          {logNow}
+          clock={telemetry.busNow(g.bus)}
+          {stale}
+          trouble={problems.trouble}
+          problemKeys={problems.devices}
           narrow={ui.narrow}
           {selectedKey}
           onSort={(key) => (sort = nextSort(sort, key))}
@@ -120,8 +132,18 @@
   </div>
 
   {#if selected}
-    <div class="detail-wrap">
-      <DeviceDetail device={selected} {payloads} {logNow} onClose={close} />
+    <div class="detail-wrap" bind:this={detailWrap}>
+      <DeviceDetail
+        device={selected}
+        {payloads}
+        clock={telemetry.busNow(selected.bus)}
+        {stale}
+        trouble={problems.trouble.get(selected.key) ?? null}
+        flagged={problems.devices.has(selected.key)}
+        onAcknowledge={() => problems.acknowledgeDevice(selected.key)}
+        onClose={close}
+        logTime={app.logTime}
+      />
     </div>
   {/if}
 </div>
@@ -142,18 +164,13 @@
   .n { color: var(--muted); font-weight: 500; min-width: 2ch; display: inline-block; }
   .detail-wrap {
     min-width: 0;
+    scroll-margin-top: calc(var(--header-h, 0px) + 8px);
   }
-  /* Phone / small tablet: the detail is a full-screen sheet above everything. */
+  /* Phone / small tablet: the detail takes the list's place in the page (one page
+     scroll, the sticky header with the verdict stays in sight); Close brings the list
+     back where it was. */
   @media (max-width: 1099px) {
-    .detail-wrap {
-      position: fixed;
-      inset: 0;
-      z-index: 50;
-      overflow: auto;
-      overscroll-behavior: contain;
-      padding: 8px;
-      background: color-mix(in srgb, var(--bg) 92%, transparent);
-    }
+    .devices-view.with-detail .main { display: none; }
   }
   @media (min-width: 1100px) {
     .devices-view.with-detail { grid-template-columns: minmax(0, 1fr) minmax(380px, 34%); }

@@ -10,6 +10,7 @@ from canwatch import protocol
 from canwatch.api.connections import ConnectionGuard
 from canwatch.api.deps import RuntimeDep
 from canwatch.api.routes.recordings import recording_model
+from canwatch.timefmt import iso_utc
 
 router = APIRouter(tags=["health"])
 
@@ -38,11 +39,14 @@ def health(request: Request, runtime: RuntimeDep) -> protocol.Health:
         version=runtime.version,
         spec_revision=runtime.spec.revision,
         uptime_s=round(time.monotonic() - runtime.started_mono, 3),
-        t=runtime.log_now(),
+        t=(now := runtime.log_now()),
+        t_utc=iso_utc(now),
         clients=len(runtime.clients),
         frames=runtime.monitor.frames,
         sources=[protocol.Source.model_validate(s) for s in runtime.source_dicts()],
         recording=recording,
+        instance=runtime.instance,
+        token_required=request.app.state.token is not None,
         events=events,
         frame_ring=ring,
         connections=connections,
