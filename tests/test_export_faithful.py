@@ -139,7 +139,7 @@ def test_wpilog_and_csv_say_what_analyze_says(
     extra = ("device_key", "device_label", "match_id", "match_name")
     assert [{k: v for k, v in g.items() if k not in extra} for g in got_records] == want
     # the match each event happened in, named as the report's matches[] name it
-    names = {m["id"]: m["name"] for m in report["matches"]}
+    names = {m["match_id"]: m["name"] for m in report["matches"]}
     assert all(names[g["match_id"]] == g["match_name"] for g in got_records if g["match_id"])
     assert all(g["match"] is not None for g in got_records if g["bus"] in by_bus)
     event_rows = read_csv(tmp_path / "demo_events.csv")

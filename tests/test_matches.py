@@ -157,7 +157,7 @@ async def test_rest_matches_equal_the_analyze_report(tmp_path: Path) -> None:
         missing = await client.get("/api/matches/99")
         spec = (await client.get("/openapi.json")).json()
     assert [r["verdict"] for r in listed] == [r["verdict"] for r in expected]
-    assert one["id"] == 1 and one["verdict"] == expected[0]["verdict"]
+    assert one["match_id"] == 1 and one["verdict"] == expected[0]["verdict"]
     assert missing.status_code == 404
     assert "/api/matches" in spec["paths"] and "/api/matches/{match_id}" in spec["paths"]
 

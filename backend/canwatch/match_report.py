@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from canwatch.monitor.events import Event
+from canwatch.timefmt import iso_utc
 
 if TYPE_CHECKING:
     from canwatch.monitor.matches import MatchRecord
@@ -149,6 +150,7 @@ def _problems(events: list[Event], end_open: bool) -> list[dict[str, Any]]:
     for p in problems:
         p.pop("_until", None)
         p.pop("_text", None)
+        p["t_utc"] = iso_utc(p["t"])
     return problems
 
 
@@ -237,7 +239,7 @@ def match_report(monitor: Monitor, m: MatchRecord, practice_index: int) -> dict[
         if isinstance(hint, str) and hint not in hints:
             hints.append(hint)
     return {
-        "id": m.id,
+        "match_id": m.id,
         "name": name,
         "match_number": m.match_number,
         "match_type": m.match_type,
@@ -251,7 +253,7 @@ def match_report(monitor: Monitor, m: MatchRecord, practice_index: int) -> dict[
         "duration_s": round(m.end - m.start, 3),
         "verdict": verdict(name, problems),
         "problems": problems,
-        "modes": [{"t": t, "mode": mode} for t, mode in m.modes],
+        "modes": [{"t": t, "t_utc": iso_utc(t), "mode": mode} for t, mode in m.modes],
         "devices": _devices(events),
         "min_voltage": round(m.min_voltage, 3) if m.min_voltage is not None else None,
         "battery_now": _battery_now(monitor) if m.open else None,

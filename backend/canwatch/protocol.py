@@ -516,77 +516,87 @@ class Event(BaseModel):
 
 
 class MatchMode(_Model):
-    t: float
-    mode: Mode
+    t: float = Field(description="log time the mode began, s")
+    t_utc: str | None = Field(description="t as ISO 8601 UTC (null: log time is not epoch)")
+    mode: Mode = Field(description="the robot's mode from then on")
 
 
 class MatchProblem(_Model):
     kinds: list[str] = Field(description="the event kinds it sums up")
     text: str = Field(description="one line: 'FR drive lost CAN for 1.5 s at T-89 s teleop'")
-    t: float
-    severity: Severity
-    device: DeviceRef | None
+    t: float = Field(description="log time of its first event, s")
+    t_utc: str | None = Field(description="t as ISO 8601 UTC (null: log time is not epoch)")
+    severity: Severity = Field(description="its loudest event's severity")
+    device: DeviceRef | None = Field(description="the device it is about; null: a bus or the robot")
     events: list[int] = Field(description="seq of the events it sums up")
     cause: str | None = Field(
         default=None, description="a dropout's cause: lost_power, lost_can, brownout, unknown"
     )
-    hint: str | None = None
+    hint: str | None = Field(default=None, description="a dropout's root-cause hint: what to check")
 
 
 class MatchDevice(_Model):
-    device: DeviceRef
-    outages: int
-    longest_outage_ms: float
-    resets: int
-    faults: list[str]
-    sticky_faults: list[str]
-    brownouts: int
-    breaker_faults: int
-    causes: list[str]
+    device: DeviceRef = Field(description="the device")
+    outages: int = Field(description="device_offline events in the match")
+    longest_outage_ms: float = Field(description="its longest outage that ended, ms")
+    resets: int = Field(description="device_reset events in the match")
+    faults: list[str] = Field(description="active faults seen in the match, plain words")
+    sticky_faults: list[str] = Field(description="sticky faults (since last power-up) reported")
+    brownouts: int = Field(description="brownout events it measured or flagged")
+    breaker_faults: int = Field(description="breaker_fault events about it")
+    causes: list[str] = Field(description="the causes of its dropouts")
 
 
 class MatchReport(_Model):
     """One match the heartbeat cut (an FMS match, or a practice run), as a story."""
 
-    id: int = Field(description="1, 2, ... since start-up (or the log's start)")
+    match_id: int = Field(
+        description="1, 2, ... since start-up (or the log's start); the {id} of /api/matches/{id}"
+    )
     name: str = Field(description="'Q42', 'E3 replay 1', 'Practice 2'")
-    match_number: int
+    match_number: int = Field(description="the heartbeat's match number (0: a practice run)")
     match_type: int = Field(description="the heartbeat's tournament type, raw")
-    match_type_name: str
-    replay_number: int
+    match_type_name: str = Field(description="the tournament type's name (shared/frc/ids.json)")
+    replay_number: int = Field(description="the heartbeat's replay number")
     practice: bool = Field(description="no FMS match number: a run from enable to disable")
     live: bool = Field(description="still going on")
     bus: str = Field(description="the bus whose heartbeat cut it")
-    start: float
-    end: float
-    duration_s: float
+    start: float = Field(description="log time of its first heartbeat, s")
+    end: float = Field(
+        description="log time of its last heartbeat (a practice run: its disable), s"
+    )
+    duration_s: float = Field(description="end - start, s")
     verdict: str = Field(description="one line: 'Q42: 1 problem: FR drive lost CAN ...'")
-    problems: list[MatchProblem]
+    problems: list[MatchProblem] = Field(
+        description="its warning and critical stories, in time order"
+    )
     modes: list[MatchMode] = Field(description="the mode timeline")
-    devices: list[MatchDevice]
+    devices: list[MatchDevice] = Field(
+        description="devices with outages, faults, resets or brownouts"
+    )
     min_voltage: float | None = Field(description="lowest battery voltage (PDH/PDP), V")
     battery_now: float | None = Field(
         default=None, description="the latest battery voltage, V (the live match only)"
     )
     peak_bus_load: float = Field(description="0..1, the highest 1 s window")
-    error_frames: int
+    error_frames: int = Field(description="CAN error frames inside it")
     hints: list[str] = Field(description="root-cause hints of its dropouts")
     events: int = Field(description="events inside it")
 
 
 class FaultChip(_Model):
     words: str = Field(description="plain words: 'Brownout', 'Has reset', 'Over current'")
-    severity: Severity
+    severity: Severity = Field(description="how loud (shared/frc/health.json)")
     state: Literal["active", "sticky"] = Field(description="sticky: since last power-up")
-    meaning: str
+    meaning: str = Field(description="what it means, in plain words")
     check: str = Field(description="what to check")
 
 
 class DeviceHealth(_Model):
     """A device with something to say about its health (shared/frc/health.json)."""
 
-    key: str
-    label: str
+    key: str = Field(description="bus/device_type/manufacturer/device_number")
+    label: str = Field(description="how teams say it: 'Shooter left (SPARK MAX #12)'")
     firmware: str | None = Field(description="from its firmware frame (SPARK, PDH)")
     resets: int = Field(description="reboots seen since start-up")
     faults: list[FaultChip] = Field(description="active faults first, then sticky ones")

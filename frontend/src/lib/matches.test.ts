@@ -3,7 +3,7 @@ import { loadMatches, matchTone, modeTimeline, orderMatches, voltsText, voltsTon
 
 function report(over: Partial<MatchReport> = {}): MatchReport {
   return {
-    id: 1, name: 'Q42', match_number: 42, match_type: 2, match_type_name: 'Qualification',
+    match_id: 1, name: 'Q42', match_number: 42, match_type: 2, match_type_name: 'Qualification',
     replay_number: 0, practice: false, live: false, bus: 'can_s0', start: 0, end: 150,
     duration_s: 150, verdict: 'Q42: no problems', problems: [],
     modes: [{ t: 0, mode: 'disabled' }, { t: 8, mode: 'autonomous' }, { t: 25, mode: 'teleop' }],
@@ -14,10 +14,10 @@ function report(over: Partial<MatchReport> = {}): MatchReport {
 
 describe('matches', () => {
   it('orders the live match first, then the newest', () => {
-    const a = report({ id: 1, start: 0 });
-    const b = report({ id: 2, start: 200 });
-    const c = report({ id: 3, start: 400, live: true });
-    expect(orderMatches([a, b, c]).map((m) => m.id)).toEqual([3, 2, 1]);
+    const a = report({ match_id: 1, start: 0 });
+    const b = report({ match_id: 2, start: 200 });
+    const c = report({ match_id: 3, start: 400, live: true });
+    expect(orderMatches([a, b, c]).map((m) => m.match_id)).toEqual([3, 2, 1]);
   });
 
   it('tones a match by its worst problem', () => {

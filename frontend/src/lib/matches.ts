@@ -33,7 +33,7 @@ export interface MatchDeviceStory {
 }
 
 export interface MatchReport {
-  id: number;
+  match_id: number;
   name: string;
   match_number: number;
   match_type: number;
@@ -47,7 +47,7 @@ export interface MatchReport {
   duration_s: number;
   verdict: string;
   problems: MatchProblem[];
-  modes: { t: number; mode: string }[];
+  modes: { t: number; t_utc?: string | null; mode: string }[];
   devices: MatchDeviceStory[];
   min_voltage: number | null;
   battery_now?: number | null;

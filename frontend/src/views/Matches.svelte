@@ -47,8 +47,8 @@
   {:else if matches.length === 0}
     <p class="empty">No match yet: a match starts with the heartbeat's match number, or when the robot is enabled</p>
   {:else}
-    {#each matches as m (m.id)}
-      <section class="panel match" data-testid="match" data-id={m.id} data-live={m.live}>
+    {#each matches as m (m.match_id)}
+      <section class="panel match" data-testid="match" data-id={m.match_id} data-live={m.live}>
         <h2 class="verdict {TONE[matchTone(m)]}" data-testid="match-verdict">
           {#if m.live}<span class="chip info">LIVE</span>{/if}
           {m.verdict}

@@ -36,6 +36,6 @@ def one_match(
     runtime: RuntimeDep, match_id: Annotated[int, Path(ge=1, description="the match's id")]
 ) -> dict[str, Any]:
     for m in runtime.match_reports():
-        if m["id"] == match_id:
+        if m["match_id"] == match_id:
             return m
     raise HTTPException(status.HTTP_404_NOT_FOUND, f"no match {match_id}")
