@@ -29,6 +29,7 @@ from canwatch.sources.socketcan import (
     SO_RXQ_OVFL,
     TARGET_BATCH,
     SocketcanReader,
+    _walk_control,
     parse_frame,
 )
 
@@ -220,3 +221,43 @@ async def test_live_socketcan_bus_that_fails_is_an_error(socketcan_on_unix: Path
         await asyncio.wait_for(task, 10)
     sender.close()
     assert source.status is SourceStatus.ERROR and "3 bytes" in str(source.stats.last_error)
+
+
+def test_the_bulk_reading_equals_one_recvmsg_per_frame(
+    pair: tuple[socket.socket, socket.socket],
+) -> None:
+    """recvmmsg and the buffers' bulk unpacking (Linux) read every field, stamp and
+    drop count as the fallback's one recvmsg per frame does."""
+    sender, receiver = pair
+    bulk = SocketcanReader(receiver, "can_s0")
+    if bulk._bulk is None:
+        pytest.skip("no recvmmsg in this C library")
+    one_by_one = SocketcanReader(receiver, "can_s0")
+    one_by_one._bulk = None
+    for reader in (bulk, one_by_one, bulk):
+        for raw in RAW[:8]:  # the AF_UNIX queue holds 10 datagrams by default
+            sender.send(raw)
+        batch = reader.drain()
+        assert [fields(f) for f in batch] == [
+            fields(parse_frame(raw, [], "can_s0")[0]) for raw in RAW[:8]
+        ]
+        assert all(abs(f.timestamp - time.time()) < 5 for f in batch)
+    for raw in RAW[8:]:
+        sender.send(raw)
+    assert [fields(f) for f in bulk.drain()] == [
+        fields(parse_frame(raw, [], "can_s0")[0]) for raw in RAW[8:]
+    ]
+    # a datagram that is no CAN frame fails the bulk reading too
+    sender.send(b"\x00" * 5)
+    with pytest.raises(ConnectionError, match="5 bytes"):
+        bulk.drain()
+
+
+def test_control_data_of_any_shape_is_walked() -> None:
+    ts = struct.pack("@ll", 1_773_502_200, 250_000_000)
+    head = struct.Struct("@Nii")
+    stamp = head.pack(head.size + len(ts), socket.SOL_SOCKET, SO_TIMESTAMPNS) + ts
+    drops = head.pack(head.size + 4, socket.SOL_SOCKET, SO_RXQ_OVFL) + struct.pack("@I", 7)
+    drops = drops.ljust(socket.CMSG_SPACE(4), b"\0")
+    assert _walk_control(drops + stamp) == (pytest.approx(1_773_502_200.25), 7)
+    assert _walk_control(b"") == (0.0, -1)

@@ -21,18 +21,29 @@ only the reading is ours:
   ``can.Message``;
 - the kernel's count of frames it dropped because this socket's queue was full
   (``SO_RXQ_OVFL``) is read with every frame: :attr:`SocketcanReader.dropped`, never a
-  silent loss.
+  silent loss;
+- on Linux a batch is read with ``recvmmsg`` (:class:`_BulkReceiver`: up to
+  ``BULK_FRAMES`` frames per system call, through ctypes, into buffers allocated once)
+  and the frames, stamps and drop counts are unpacked from those buffers in bulk: one
+  ``recvmsg`` per frame (its tuple, list and bytes objects, the ancillary walk) was
+  half the reader's CPU time at the realistic load (BENCHMARKS.md, footprint). Without
+  ``recvmmsg`` in the C library (or for a socket-like object) the reader falls back to
+  one ``recvmsg`` per frame; a test holds both readings equal.
 """
 
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import ctypes.util
+import errno
 import logging
 import socket
 import struct
+import sys
 import time
 from collections.abc import AsyncIterator, Sequence
-from typing import Final
+from typing import Any, Final
 
 from can.interfaces.socketcan import constants
 
@@ -116,6 +127,211 @@ def parse_frame(cf: bytes, ancillary: list[tuple[int, int, bytes]], bus: str) ->
     return frame, dropped
 
 
+#: frames per recvmmsg call (the reader calls again while a call fills every slot)
+BULK_FRAMES: Final = 256
+_SOL_SOCKET: Final = socket.SOL_SOCKET
+_MSG_DONTWAIT: Final = socket.MSG_DONTWAIT
+_CMSG_TS: Final = socket.CMSG_SPACE(16)  # a timespec's cmsg, padded
+#: the usual control data of one frame on a 64-bit Linux, as the kernel writes it: the
+#: SO_TIMESTAMPNS cmsg (len, level, type, tv_sec, tv_nsec), then SO_RXQ_OVFL's
+#: (len, level, type, count, padding); anything else is walked cmsg by cmsg
+_CONTROL_PAIR: Final = struct.Struct("@QiiqqQiiI4x")
+_CMSG_HEAD: Final = struct.Struct("@Nii")  # cmsg_len, cmsg_level, cmsg_type
+_DATA: Final = struct.Struct("=IBBBB64s")  # a canfd_frame-sized slot
+
+
+class _IoVec(ctypes.Structure):
+    _fields_ = (("iov_base", ctypes.c_void_p), ("iov_len", ctypes.c_size_t))
+
+
+class _MsgHdr(ctypes.Structure):
+    _fields_ = (
+        ("msg_name", ctypes.c_void_p),
+        ("msg_namelen", ctypes.c_uint32),
+        ("msg_iov", ctypes.POINTER(_IoVec)),
+        ("msg_iovlen", ctypes.c_size_t),
+        ("msg_control", ctypes.c_void_p),
+        ("msg_controllen", ctypes.c_size_t),
+        ("msg_flags", ctypes.c_int),
+    )
+
+
+class _MMsgHdr(ctypes.Structure):
+    _fields_ = (("msg_hdr", _MsgHdr), ("msg_len", ctypes.c_uint))
+
+
+def _load_recvmmsg() -> Any:
+    """libc's recvmmsg, or None (not Linux, no such symbol, no ctypes)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.recvmmsg
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = (
+        ctypes.c_int,
+        ctypes.POINTER(_MMsgHdr),
+        ctypes.c_uint,
+        ctypes.c_int,
+        ctypes.c_void_p,
+    )
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_RECVMMSG: Final = _load_recvmmsg()
+
+
+def _walk_control(control: bytes) -> tuple[float, int]:
+    """(kernel timestamp or 0.0, drop count or -1) from one frame's control data, any
+    shape: the same reading as :func:`parse_frame`'s walk of Python's ancillary list."""
+    timestamp = 0.0
+    dropped = -1
+    offset = 0
+    head = _CMSG_HEAD.size
+    while offset + head <= len(control):
+        length, level, kind = _CMSG_HEAD.unpack_from(control, offset)
+        if length < head:
+            break
+        payload = control[offset + head : offset + length]
+        if level == _SOL_SOCKET:
+            if kind == _SO_TIMESTAMPNS and len(payload) >= _TIMESPEC.size:
+                seconds, nanoseconds = _TIMESPEC.unpack_from(payload)
+                timestamp = seconds + nanoseconds * 1e-9
+            elif kind == SO_RXQ_OVFL and len(payload) >= _U32.size:
+                dropped = _U32.unpack_from(payload)[0]
+        offset += socket.CMSG_SPACE(length - head)
+    return timestamp, dropped
+
+
+class _BulkReceiver:
+    """recvmmsg into buffers allocated once: BULK_FRAMES slots of a canfd_frame each,
+    with room for the two cmsgs of each frame."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        n = BULK_FRAMES
+        self.data = ctypes.create_string_buffer(n * _CANFD_MTU)
+        self.control = ctypes.create_string_buffer(n * _ANCILLARY)
+        self.iovecs = (_IoVec * n)()
+        self.headers = (_MMsgHdr * n)()
+        data_at = ctypes.addressof(self.data)
+        control_at = ctypes.addressof(self.control)
+        for i in range(n):
+            self.iovecs[i].iov_base = data_at + i * _CANFD_MTU
+            self.iovecs[i].iov_len = _CANFD_MTU
+            hdr = self.headers[i].msg_hdr
+            hdr.msg_iov = ctypes.pointer(self.iovecs[i])
+            hdr.msg_iovlen = 1
+            hdr.msg_control = control_at + i * _ANCILLARY
+            hdr.msg_controllen = _ANCILLARY
+        # the kernel rewrites msg_controllen, msg_flags and msg_len: reset from this copy
+        self.template = ctypes.string_at(
+            ctypes.addressof(self.headers), ctypes.sizeof(self.headers)
+        )
+        stride = ctypes.sizeof(_MMsgHdr)
+        controllen_at = _MMsgHdr.msg_hdr.offset + _MsgHdr.msg_controllen.offset
+        len_at = _MMsgHdr.msg_len.offset
+        size_format = {4: "I", 8: "Q"}[ctypes.sizeof(ctypes.c_size_t)]
+        self.lengths = struct.Struct(
+            f"@{controllen_at}x{size_format}{len_at - controllen_at - ctypes.sizeof(ctypes.c_size_t)}xI"
+            f"{stride - len_at - 4}x"
+        )
+        # the fast reading of the usual control data needs a 64-bit layout
+        self.pair_size = (
+            _CONTROL_PAIR.size
+            if _CONTROL_PAIR.size == _ANCILLARY
+            and _CMSG_TS == 32
+            and ctypes.sizeof(ctypes.c_size_t) == 8
+            else -1
+        )
+
+    def receive(self, most: int) -> int:
+        """Frames received into the buffers, at most ``most`` (0: none queued); raises
+        OSError."""
+        ctypes.memmove(self.headers, self.template, len(self.template))
+        got = int(_RECVMMSG(self.fd, self.headers, min(most, BULK_FRAMES), _MSG_DONTWAIT, None))
+        if got < 0:
+            code = ctypes.get_errno()
+            if code in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR):
+                return 0
+            raise OSError(code, f"recvmmsg: {errno.errorcode.get(code, code)}")
+        return got
+
+    def frames(self, got: int, bus: str, append: Any) -> int:
+        """Append the ``got`` received frames to a batch; returns the highest drop count
+        (-1: none). Raises ConnectionError for a datagram that is no CAN frame."""
+        dropped = -1
+        headers = memoryview(self.headers).cast("B")[: got * ctypes.sizeof(_MMsgHdr)]
+        control = memoryview(self.control)
+        pair_size = self.pair_size
+        if pair_size > 0:
+            controls: Any = _CONTROL_PAIR.iter_unpack(control[: got * _ANCILLARY])
+        else:
+            controls = ((0, -1, -1, 0, 0, 0, -1, -1, 0) for _ in range(got))
+        sol, stamp_kind, drops_kind = _SOL_SOCKET, _SO_TIMESTAMPNS, SO_RXQ_OVFL
+        fd_length, eff, err, rtr = _FD_LENGTH, CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG
+        eff_mask, sff_mask, brs_flag = CAN_EFF_MASK, CAN_SFF_MASK, _BRS
+        for i, ((used, size), (can_id, length, flags, _res, len8, payload), cmsgs) in enumerate(
+            zip(
+                self.lengths.iter_unpack(headers),
+                _DATA.iter_unpack(memoryview(self.data)[: got * _CANFD_MTU]),
+                controls,
+                strict=True,
+            )
+        ):
+            _l1, level1, kind1, seconds, nanoseconds, _l2, level2, kind2, count = cmsgs
+            if (
+                level1 == sol
+                and kind1 == stamp_kind
+                and used == pair_size
+                and (level2 == sol and kind2 == drops_kind)
+            ):
+                timestamp = seconds + nanoseconds * 1e-9
+            elif level1 == sol and kind1 == stamp_kind and used == _CMSG_TS:
+                timestamp = seconds + nanoseconds * 1e-9
+                count = -1
+            else:  # another shape: walked as parse_frame walks Python's ancillary list
+                start = i * _ANCILLARY
+                timestamp, count = _walk_control(bytes(control[start : start + used]))
+            if not timestamp:  # no kernel stamp (never on a CAN socket): the time it was read
+                timestamp = time.time()
+            if count > dropped:
+                dropped = count
+            length = fd_length[length] if length <= 64 else 64
+            if size == _CAN_MTU:
+                # CAN 2.0: 8 data bytes may carry a raw DLC of 9..15 (len8_dlc)
+                dlc = len8 if length == 8 and 8 < len8 <= 15 else length
+                if length > 8:
+                    length = 8  # what a can_frame holds
+                is_fd = brs = False
+            elif size == _CANFD_MTU:
+                dlc = length
+                is_fd = True
+                brs = bool(flags & brs_flag)
+            else:
+                raise ConnectionError(f"{bus}: {size} bytes from the CAN socket")
+            is_extended = bool(can_id & eff)
+            is_error = bool(can_id & err)
+            is_remote = bool(can_id & rtr)
+            append(
+                Frame(
+                    timestamp,
+                    bus,
+                    can_id & (eff_mask if is_extended or is_error else sff_mask),
+                    b"" if is_remote else payload[:length],
+                    is_extended,
+                    is_error,
+                    is_remote,
+                    is_fd,
+                    brs,
+                    dlc,
+                )
+            )
+        return dropped
+
+
 class SocketcanReader:
     """Reads one SocketCAN socket in batches on the running event loop."""
 
@@ -126,6 +342,11 @@ class SocketcanReader:
         self.dropped = 0
         self.batches_read = 0
         sock.setblocking(False)
+        self._bulk: _BulkReceiver | None = (
+            _BulkReceiver(sock.fileno())
+            if _RECVMMSG is not None and isinstance(sock, socket.socket)
+            else None
+        )
         for option, value in ((SO_RXQ_OVFL, 1), (socket.SO_RCVBUF, RCVBUF_BYTES)):
             try:
                 sock.setsockopt(socket.SOL_SOCKET, option, value)
@@ -134,11 +355,24 @@ class SocketcanReader:
 
     def drain(self, limit: int = MAX_BATCH) -> list[Frame]:
         """Every frame queued now (at most ``limit``); raises OSError when the socket fails."""
-        recvmsg = self.sock.recvmsg
         bus = self.bus
         batch: list[Frame] = []
         append = batch.append
         dropped = -1
+        bulk = self._bulk
+        if bulk is not None:
+            while len(batch) < limit:
+                got = bulk.receive(limit - len(batch))
+                if not got:
+                    break
+                count = bulk.frames(got, bus, append)
+                if count > dropped:
+                    dropped = count
+                if got < BULK_FRAMES:
+                    break  # the queue is empty
+            self._note_dropped(dropped)
+            return batch
+        recvmsg = self.sock.recvmsg
         for _ in range(limit):
             try:
                 cf, ancillary, _flags, _addr = recvmsg(_CANFD_MTU, _ANCILLARY)
@@ -150,6 +384,11 @@ class SocketcanReader:
             append(frame)
             if count > dropped:
                 dropped = count
+        self._note_dropped(dropped)
+        return batch
+
+    def _note_dropped(self, dropped: int) -> None:
+        bus = self.bus
         if dropped > self.dropped:
             logger.warning(
                 "%s: the kernel dropped %d frames: this socket's queue was full",
@@ -157,7 +396,6 @@ class SocketcanReader:
                 dropped - self.dropped,
             )
             self.dropped = dropped
-        return batch
 
     async def batches(self) -> AsyncIterator[Sequence[Frame]]:
         """Batches until the socket fails (the error is raised)."""
