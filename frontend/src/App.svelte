@@ -12,6 +12,9 @@
   import Frames from './views/Frames.svelte';
   import MatchBar from './views/MatchBar.svelte';
   import Nav from './views/Nav.svelte';
+  import Verdict from './views/Verdict.svelte';
+  import BusStrip from './views/BusStrip.svelte';
+  import StaleBar from './components/StaleBar.svelte';
 
   let { app }: { app: App } = $props();
   // svelte-ignore state_referenced_locally
@@ -21,6 +24,8 @@
   const tab = $derived(app.ui.tab);
   const hello = $derived(app.telemetry.hello);
   const tabLabel = $derived(TABS.find((t) => t.id === tab)?.label ?? '');
+  const live = $derived(app.live);
+  const narrow = $derived(app.ui.narrow);
 
   onMount(() => {
     app.ui.attach(window);
@@ -36,8 +41,13 @@
     window.addEventListener('pointerdown', unlock, { once: true });
     window.addEventListener('keydown', unlock, { once: true });
     // Sticky side panels sit below the sticky header, whose height varies (banner, phone).
+    // Setting a custom property on <html> restyles the whole page: only when it changed.
+    let headerH = -1;
     const ro = new ResizeObserver(() => {
-      document.documentElement.style.setProperty('--header-h', `${header?.offsetHeight ?? 0}px`);
+      const h = header?.offsetHeight ?? 0;
+      if (h === headerH) return;
+      headerH = h;
+      document.documentElement.style.setProperty('--header-h', `${h}px`);
     });
     if (header) ro.observe(header);
     return () => {
@@ -52,9 +62,13 @@
   });
 </script>
 
-<header class="top" bind:this={header}>
-  <MatchBar />
-  <AlertBanner />
+<header class="top" bind:this={header} data-testid="header">
+  <Verdict />
+  {#if live.stale}<StaleBar text={live.text} onRetry={() => app.client.retryNow()} />{/if}
+  {#if !narrow}
+    <MatchBar />
+    <AlertBanner />
+  {/if}
   {#if hello && hello.protocol !== PROTOCOL_VERSION}
     <p class="notice" role="status" data-testid="protocol-notice">
       The server speaks protocol {hello.protocol}, this dashboard {PROTOCOL_VERSION}: some values may be
@@ -64,7 +78,15 @@
   <Nav />
 </header>
 
-<main>
+<main class:stale={live.stale} data-stale={live.stale ? 'true' : 'false'}>
+  {#if narrow}
+    <!-- phone: what does not fit the 120 px header comes first in the page, once -->
+    <div class="phone-top">
+      <AlertBanner />
+      <BusStrip />
+      <MatchBar factsOnly />
+    </div>
+  {/if}
   <div id="panel-{tab}" role="tabpanel" aria-labelledby="tab-{tab}" aria-label={tabLabel}>
     {#if tab === 'alarms'}
       <Alarms />
@@ -93,6 +115,9 @@
     font-weight: 600;
     border-bottom: 1px solid var(--border);
   }
+  .phone-top { display: grid; gap: 8px; margin: -4px -4px 12px; }
+  /* the data on screen is old: grey it so nothing reads as live */
+  main.stale > [role='tabpanel'], main.stale .phone-top :global(.bar) { filter: grayscale(1); opacity: 0.55; }
   main {
     padding: 12px;
     max-width: 1800px;
