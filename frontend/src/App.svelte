@@ -11,6 +11,7 @@
   import Devices from './views/Devices.svelte';
   import Frames from './views/Frames.svelte';
   import MatchBar from './views/MatchBar.svelte';
+  import Matches from './views/Matches.svelte';
   import Nav from './views/Nav.svelte';
   import Verdict from './views/Verdict.svelte';
   import BusStrip from './views/BusStrip.svelte';
@@ -94,6 +95,8 @@
       <Devices />
     {:else if tab === 'frames'}
       <Frames />
+    {:else if tab === 'matches'}
+      <Matches />
     {:else}
       <Buses />
     {/if}

@@ -5,6 +5,7 @@
 -->
 <script lang="ts">
   import type { Device } from '../lib/protocol';
+  import FaultChips from './FaultChips.svelte';
   import type { PayloadView } from '../lib/payloads';
   import { deviceRate, displayName, formatLastSeen, STATUS_LABEL, typeModel } from '../lib/devices';
   import {
@@ -104,6 +105,8 @@
       {/if}
     </div>
   {/if}
+
+  <FaultChips deviceKey={device.key} />
 
   <dl class="facts">
     <div><dt>Key</dt><dd class="mono">{device.key}</dd></div>
