@@ -118,9 +118,12 @@ test.describe('desktop 1280x800', () => {
   test("a fresh page's load chart starts with the server's history", async ({ page, dashboard }) => {
     await dashboard.open('buses');
     const figure = page.locator(`[data-testid="bus-chart-figure"]`).first();
-    // the first points the chart shows are the server's last minutes, not one delta's
-    await expect.poll(async () => Number(await figure.getAttribute('data-points')), { timeout: 15_000 }).toBeGreaterThan(0);
-    expect(Number(await figure.getAttribute('data-points'))).toBeGreaterThanOrEqual(10);
+    // the first points the chart shows are the server's last minutes, not one delta's. The
+    // first delta may be drawn before the history answers (one point), so wait for the
+    // history; 8 s is less than live deltas alone need for 10 one-second windows.
+    await expect
+      .poll(async () => Number(await figure.getAttribute('data-points')), { timeout: 8_000 })
+      .toBeGreaterThanOrEqual(10);
   });
 
   test('recordings: start and stop from the dashboard, then the list with downloads', async ({ page, dashboard }) => {
