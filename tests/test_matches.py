@@ -236,3 +236,22 @@ async def test_rest_faults_lists_chips_in_plain_words(tmp_path: Path) -> None:
         ("Stall", "active"),
         ("Sensor fault", "sticky"),
     ]
+
+
+async def test_the_live_heartbeat_carries_this_matchs_battery_minimum(tmp_path: Path) -> None:
+    """The match bar's "min" comes from the server: /api/match and the snapshot's match carry
+    the live match report's min_voltage; without a match it is null."""
+    from canwatch.api.app import create_app
+
+    log = _log(tmp_path)
+    app = create_app(replay_settings(tmp_path, log))
+    async with serving(app) as client:
+        runtime = await replayed(app)
+        [live] = [r for r in (await client.get("/api/matches")).json() if r["live"]]
+        heartbeats = (await client.get("/api/match")).json()
+        snapshot = runtime.snapshot(0).model_dump()
+    assert live["min_voltage"] is not None and 9.0 < live["min_voltage"] < 12.7
+    assert [h["match_min_voltage"] for h in heartbeats] == [live["min_voltage"]]
+    assert [h["match_min_voltage"] for h in snapshot["match"]] == [live["min_voltage"]]
+    m = run(rt.heartbeats(0.0, 2.0))  # disabled, no FMS match number: no match
+    assert m.match_log.current_min_voltage is None

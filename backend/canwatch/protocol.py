@@ -194,6 +194,10 @@ class Device(_Model):
     manufacturer_name: str = Field(description="the manufacturer in words (the official table)")
     device_number: int = Field(description="the CAN id set on the device, 0-63")
     name: str | None = Field(description="the roster's name; null: not in the roster")
+    pdh_channel: int | None = Field(
+        default=None,
+        description="the roster's pdh_channel: the PDH/PDP channel that powers it; null: not given",
+    )
     model: str | None = Field(
         description="the roster's model, else what its frames show (shared/frc/models.json), "
         "e.g. 'SPARK MAX/Flex', 'Talon SRX/FX (Phoenix 5)'; may improve while frames arrive"
@@ -293,6 +297,7 @@ class DevicePatch(_Model):
     manufacturer_name: str | MISSING = MISSING
     device_number: int | MISSING = MISSING
     name: str | MISSING | None = MISSING
+    pdh_channel: int | MISSING | None = MISSING
     model: str | MISSING | None = MISSING
     label: str | MISSING = MISSING
     status: DeviceStatus | MISSING = MISSING
@@ -493,6 +498,11 @@ class Match(_Model):
         description="age_ms within the heartbeat timeout (100 ms) and no silence: the robot program is alive"
     )
     tournament_name: str = Field(description="e.g. Qualification (addition to protocol v1)")
+    match_min_voltage: float | None = Field(
+        default=None,
+        description="lowest battery voltage (PDH/PDP) since the current match started, V; "
+        "null outside a match or before any reading",
+    )
 
 
 class Event(BaseModel):

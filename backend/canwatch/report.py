@@ -106,6 +106,7 @@ def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> di
         "manufacturer_name": spec.manufacturer_name(device.manufacturer),
         "device_number": device.device_number,
         "name": ref.name,
+        "pdh_channel": monitor.pdh_channel(device),
         "model": model,
         "label": ref.label,
         "status": device_status(device),
@@ -240,6 +241,7 @@ def missing_devices(monitor: Monitor) -> list[dict[str, Any]]:
                 "manufacturer_name": spec.manufacturer_name(e.manufacturer),
                 "device_number": e.device_number,
                 "name": e.name,
+                "pdh_channel": e.pdh_channel,
                 "model": e.model,
                 "label": label(
                     e.name, what(spec, e.model, e.device_type, e.manufacturer), e.device_number

@@ -105,6 +105,11 @@ test.describe('desktop 1280x800', () => {
     await pdh.click();
     const detail = page.getByTestId('device-detail');
     await expect(detail).toContainText('12.297 V'); // the PDH's status 4, decoded with its unit
+    // power: the PDH's total current (status 4 says 40 A) and its channels' currents
+    await expect(detail.getByTestId('power-total')).toHaveText('Total current 40.0 A');
+    await expect(detail.getByTestId('power-channel').first()).toContainText(/^0\s*\d+\.\d A/);
+    // the match bar: battery now and its minimum this match (Q42, from the server)
+    await expect(page.getByTestId('match-battery')).toHaveText(`batt ${BATTERY_V}, min ${BATTERY_V}`);
     await expect(detail.getByTestId('api-arbitration-id').first()).toHaveText('0x08051801');
     await expect(detail.getByTestId('api-payload').first()).toHaveText(/^([0-9A-F]{2}\s*){8}$/);
     // names are never cut, even with the detail open beside the table

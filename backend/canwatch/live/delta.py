@@ -345,8 +345,15 @@ class DeltaBuilder:
             )
             if live is None:
                 continue
-            # what a pit crew must see at once: the heartbeat's content, and ok <-> lost
-            signature = (match.latest, live["heartbeat_ok"], live["clock_synced"])
+            live["match_min_voltage"] = monitor.match_log.current_min_voltage
+            # what a pit crew must see at once: the heartbeat's content, ok <-> lost, and
+            # a new battery low this match
+            signature = (
+                match.latest,
+                live["heartbeat_ok"],
+                live["clock_synced"],
+                live["match_min_voltage"],
+            )
             last = sent.get(name)
             changed = last is None or last[0] != signature
             due = match.dirty and (last is None or now - last[1] >= COUNTER_INTERVAL)

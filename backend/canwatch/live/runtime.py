@@ -402,6 +402,7 @@ class LiveRuntime:
                 self.spec, self.bus_now(name), self.wall_clock(name)
             )
             if live is not None:
+                live["match_min_voltage"] = self.monitor.match_log.current_min_voltage
                 out.append(live)
         return out
 

@@ -54,6 +54,12 @@ class MatchLog:
             return self.matches[-1]
         return None
 
+    @property
+    def current_min_voltage(self) -> float | None:
+        """The current match's lowest battery voltage so far (V), for the live match bar."""
+        m = self.current
+        return round(m.min_voltage, 3) if m is not None and m.min_voltage is not None else None
+
     def heartbeat(self, bus: str, t: float, hb: Heartbeat) -> None:
         if self.bus is None:
             self.bus = bus

@@ -848,6 +848,15 @@ class Monitor:
             device.label,
         )
 
+    def pdh_channel(self, device: DeviceState) -> int | None:
+        """The roster's PDH/PDP channel that powers it (None: not in the roster or not given)."""
+        if self.roster is None:
+            return None
+        entry = self.roster.lookup(
+            device.bus, device.device_type, device.manufacturer, device.device_number
+        )
+        return entry.pdh_channel if entry else None
+
     def device_model(self, device: DeviceState) -> str | None:
         """The roster's model, else the one its frames show (e.g. "SPARK MAX/Flex")."""
         refresh_identity(device, self.spec, self.models, self.roster)

@@ -7,6 +7,7 @@
   import type { Device } from '../lib/protocol';
   import FaultChips from './FaultChips.svelte';
   import type { PayloadView } from '../lib/payloads';
+  import type { PowerView } from '../lib/power';
   import { deviceRate, displayName, formatLastSeen, STATUS_LABEL, typeModel } from '../lib/devices';
   import {
     formatAge,
@@ -36,6 +37,8 @@
     onClose: () => void;
     /** How a log time reads (a clock time, or a position in a replay). */
     logTime?: (t: number) => string;
+    /** A PDH / PDP: total and per-channel currents with the roster's names (lib/power). */
+    power?: PowerView | null;
   }
 
   let {
@@ -48,6 +51,7 @@
     onAcknowledge,
     onClose,
     logTime = formatLogTime,
+    power = null,
   }: Props = $props();
   let closeButton: HTMLButtonElement | undefined = $state();
 
@@ -124,6 +128,24 @@
     <div><dt>Type / model</dt><dd>{typeModel(device)}</dd></div>
   </dl>
 
+  {#if power}
+    <h3 class="section-title">Power <span class="muted">{online ? '' : '(last known)'}</span></h3>
+    <p class="total" data-testid="power-total">Total current <strong>{power.totalText}</strong></p>
+    {#if power.channels.length > 0}
+      <table class="channels" data-testid="power-channels">
+        <thead><tr><th scope="col">Ch</th><th scope="col">Current</th><th scope="col">Powers</th></tr></thead>
+        <tbody>
+          {#each power.channels as c (c.channel)}
+            <tr class:named={c.powers.length > 0} class:fault={c.breakerFault} data-testid="power-channel">
+              <td class="mono">{c.channel}</td>
+              <td class="mono amps">{c.text}{#if c.breakerFault} <span class="chip crit">breaker</span>{/if}</td>
+              <td>{c.powers.length ? c.powers.join(', ') : '—'}</td>
+            </tr>
+          {/each}
+        </tbody>
+      </table>
+    {/if}
+  {/if}
   <h3 class="section-title">APIs <span class="muted">({apis.length})</span></h3>
   {#if apis.length === 0}
     <p class="empty">No frames from this device yet</p>
@@ -189,6 +211,13 @@
   .facts div, .signals div { min-width: 0; }
   dt { font-size: 0.75rem; color: var(--muted); text-transform: uppercase; letter-spacing: 0.04em; }
   dd { margin: 0; font-weight: 600; overflow-wrap: anywhere; }
+  .total { margin: 0; }
+  .channels { border-collapse: collapse; width: 100%; max-width: 40rem; font-size: 0.95rem; }
+  .channels th { text-align: left; font-size: 0.75rem; color: var(--muted); text-transform: uppercase; }
+  .channels td, .channels th { padding: 2px 8px; border-bottom: 1px solid var(--border); }
+  .channels .amps { text-align: right; white-space: nowrap; }
+  .channels tr:not(.named) td:last-child { color: var(--muted); }
+  .channels tr.fault td { color: var(--crit); }
   .apis { list-style: none; margin: 0; padding: 0; display: grid; gap: 8px; }
   .api {
     padding: 8px;

@@ -15,6 +15,7 @@
 <script lang="ts">
   import type { Mode } from '../lib/protocol';
   import type { ConnectionState } from '../lib/ws-client';
+  import type { BatteryLine } from '../lib/power';
   import Lamp, { type LampTone } from './Lamp.svelte';
 
   interface Props {
@@ -43,6 +44,8 @@
     factsOnly?: boolean;
     /** "clock" live, "recorded clock" in a replay (the log's heartbeat time). */
     clockLabel?: string;
+    /** Battery now and its minimum this match ("12.3 V, min 10.9 V"). */
+    battery?: BatteryLine | null;
   }
 
   let p: Props = $props();
@@ -105,6 +108,13 @@
       {p.alliance === 'red' ? 'RED' : p.alliance === 'blue' ? 'BLUE' : '—'}
       <span class="visually-hidden">alliance</span>
     </span>
+
+    {#if p.battery}
+      <span class="fact batt tone-{p.battery.tone}" data-testid="match-battery" title={p.battery.title}>
+        <span class="k">batt</span>
+        <span class="v">{p.battery.text}</span>
+      </span>
+    {/if}
 
     <span class="fact clock" title="Robot clock (heartbeat, UTC shown in local time)">
       <span class="k">{p.clockLabel ?? 'clock'}</span>
@@ -233,6 +243,9 @@
   .alliance.red { background: var(--alliance-red); }
   .alliance.blue { background: var(--alliance-blue); }
   .clock .v { font-weight: 700; min-width: 8ch; }
+  .batt .v { font-weight: 700; white-space: nowrap; font-variant-numeric: tabular-nums; }
+  .batt.tone-warn .v { color: var(--warn); }
+  .batt.tone-crit .v { color: var(--crit); }
   .conn {
     min-height: var(--touch);
     background: transparent;

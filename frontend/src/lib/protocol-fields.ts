@@ -50,7 +50,7 @@ const DEVICE_API = [
 ] as const; // prettier-ignore
 const DEVICE = [
   'key', 'bus', 'device_type', 'device_type_name', 'manufacturer', 'manufacturer_name',
-  'device_number', 'name', 'model', 'label', 'status', 'frames', 'host_frames', 'first_seen',
+  'device_number', 'name', 'pdh_channel', 'model', 'label', 'status', 'frames', 'host_frames', 'first_seen',
   'first_seen_utc', 'last_seen', 'last_seen_utc', 'frames_per_s', 'outages', 'longest_outage_ms',
   'apis', 'load_share', 'offline_after_ms',
 ] as const; // prettier-ignore
@@ -79,6 +79,7 @@ const MATCH = [
   't', 'bus', 'match_time', 'match_number', 'replay_number', 'red_alliance', 'enabled',
   'autonomous', 'test', 'watchdog', 'tournament_type', 'year', 'month', 'day', 'hour', 'minute',
   'second', 'mode', 'time_utc', 't_utc', 'clock_synced', 'age_ms', 'heartbeat_ok', 'tournament_name',
+  'match_min_voltage',
 ] as const; // prettier-ignore
 /** Event's named fields; kind-specific extras ride along. */
 const EVENT = ['seq', 't', 't_utc', 'bus', 'kind', 'severity', 'message', 'device', 'match'] as const;

@@ -89,6 +89,8 @@ export interface Device {
   device_number: number;
   /** From the roster (what the team calls it), null when not in the roster. */
   name: string | null;
+  /** From the roster: the PDH/PDP channel that powers it; null or absent when not given. */
+  pdh_channel?: number | null;
   /** From the roster, else what its frames show, e.g. "SPARK MAX/Flex"; may improve. */
   model: string | null;
   /** How teams say it: "SPARK MAX #2", "Left drive (SPARK MAX #2)". */
@@ -268,6 +270,8 @@ export interface Match {
   heartbeat_ok: boolean;
   /** e.g. "Qualification". */
   tournament_name: string;
+  /** Lowest battery voltage (PDH/PDP) since the current match started, V; null outside a match or before any reading. */
+  match_min_voltage?: number | null;
 }
 
 export interface Event {

@@ -13,6 +13,7 @@
     type StatusFilter,
   } from '../lib/devices';
   import { trackPayloads, type PayloadView } from '../lib/payloads';
+  import { powerView } from '../lib/power';
   import { useApp } from '../lib/stores/app.svelte';
 
   const app = useApp();
@@ -143,6 +144,7 @@
         onAcknowledge={() => problems.acknowledgeDevice(selected.key)}
         onClose={close}
         logTime={app.logTime}
+        power={powerView(selected, telemetry.devices.values())}
       />
     </div>
   {/if}

@@ -9,6 +9,8 @@
     heartbeatDate,
     modeLabel,
   } from '../lib/format';
+  import { batteryVoltage } from '../lib/battery';
+  import { batteryLine } from '../lib/power';
   import { deltaIntervalMs, freshestMatch, heartbeatStatus } from '../lib/match';
   import { tournamentName } from '../lib/spec';
   import { replayOf } from '../lib/replay';
@@ -48,6 +50,9 @@
     return replay ? 'replay' : telemetry.sources.some((s) => s.kind === 'demo') ? 'demo' : 'live';
   });
 
+  // now from the PDH/PDP's own report; the minimum this match from the server's match log
+  const battery = $derived(batteryLine(batteryVoltage(telemetry.devices.values()), shown?.match_min_voltage));
+
   // The clock re-renders this 10x a second; the date only changes when a heartbeat does.
   const timeOfDay = $derived(formatTimeOfDay(heartbeatDate(shown)));
 </script>
@@ -75,4 +80,5 @@
   stale={app.live.stale}
   {factsOnly}
   clockLabel={replay ? 'recorded clock' : 'clock'}
+  {battery}
 />
