@@ -255,3 +255,27 @@ async def test_the_live_heartbeat_carries_this_matchs_battery_minimum(tmp_path: 
     assert [h["match_min_voltage"] for h in snapshot["match"]] == [live["min_voltage"]]
     m = run(rt.heartbeats(0.0, 2.0))  # disabled, no FMS match number: no match
     assert m.match_log.current_min_voltage is None
+
+
+def test_devices_carry_the_rosters_pdh_channel() -> None:
+    """The PDH detail names its channels from the roster: each device, heard or missing,
+    carries its ``pdh_channel`` on the wire (null when the roster does not say)."""
+    from canwatch.report import device_dict, missing_devices
+
+    roster = parse_roster(
+        "".join(
+            f'[[device]]\nbus = "can0"\ndevice_type = 2\nmanufacturer = 5\n'
+            f'device_number = {n}\nname = "{name}"\n{extra}\n'
+            for n, name, extra in [
+                (4, "Shooter", "pdh_channel = 9"),
+                (5, "Climber", "pdh_channel = 23"),
+                (6, "Intake", ""),
+            ]
+        )
+    )
+    m = Monitor(load_spec(), roster=roster)
+    Pipeline(m).feed_all(rt.merged(rt.spark(4, 0.0, 2.0), rt.pdh(1, 0.0, 2.0)))
+    heard = {d.device_number: device_dict(m, d)["pdh_channel"] for d in m.devices.values()}
+    assert heard == {4: 9, 1: None}  # the PDH itself is not in the roster
+    missing = {d["name"]: d["pdh_channel"] for d in missing_devices(m)}
+    assert missing == {"Climber": 23, "Intake": None}
