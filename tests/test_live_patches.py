@@ -208,3 +208,20 @@ def test_device_patch_shapes() -> None:
         ],
     }
     assert merge_device(before, patch) == after
+
+
+def test_deltas_carry_this_matchs_battery_minimum_as_it_falls(tmp_path: Path) -> None:
+    """The match bar's "min" rides the delta's match entry: each new low is sent, and the
+    client ends with the match log's minimum."""
+    from tests import realtraffic as rtf
+
+    phases = [rtf.Phase(0.0, match_number=7), rtf.Phase(0.5, enabled=True, match_number=7)]
+    frames = rtf.merged(rtf.heartbeats(0.0, 4.0, phases=phases), rtf.pdh(1, 0.0, 4.0))
+    d = Driver(tmp_path, frames)
+    sent: list[float | None] = []
+    while d.i < len(d.frames):
+        sent += [m["match_min_voltage"] for m in d.tick()["match"]]
+    lows = [v for v in sent if v is not None]
+    assert lows, sent
+    assert lows == sorted(lows, reverse=True)  # a minimum only falls within a match
+    assert lows[-1] == d.runtime.monitor.match_log.current_min_voltage
