@@ -236,3 +236,46 @@ async def test_rest_faults_lists_chips_in_plain_words(tmp_path: Path) -> None:
         ("Stall", "active"),
         ("Sensor fault", "sticky"),
     ]
+
+
+async def test_the_live_heartbeat_carries_this_matchs_battery_minimum(tmp_path: Path) -> None:
+    """The match bar's "min" comes from the server: /api/match and the snapshot's match carry
+    the live match report's min_voltage; without a match it is null."""
+    from canwatch.api.app import create_app
+
+    log = _log(tmp_path)
+    app = create_app(replay_settings(tmp_path, log))
+    async with serving(app) as client:
+        runtime = await replayed(app)
+        [live] = [r for r in (await client.get("/api/matches")).json() if r["live"]]
+        heartbeats = (await client.get("/api/match")).json()
+        snapshot = runtime.snapshot(0).model_dump()
+    assert live["min_voltage"] is not None and 9.0 < live["min_voltage"] < 12.7
+    assert [h["match_min_voltage"] for h in heartbeats] == [live["min_voltage"]]
+    assert [h["match_min_voltage"] for h in snapshot["match"]] == [live["min_voltage"]]
+    m = run(rt.heartbeats(0.0, 2.0))  # disabled, no FMS match number: no match
+    assert m.match_log.current_min_voltage is None
+
+
+def test_devices_carry_the_rosters_pdh_channel() -> None:
+    """The PDH detail names its channels from the roster: each device, heard or missing,
+    carries its ``pdh_channel`` on the wire (null when the roster does not say)."""
+    from canwatch.report import device_dict, missing_devices
+
+    roster = parse_roster(
+        "".join(
+            f'[[device]]\nbus = "can0"\ndevice_type = 2\nmanufacturer = 5\n'
+            f'device_number = {n}\nname = "{name}"\n{extra}\n'
+            for n, name, extra in [
+                (4, "Shooter", "pdh_channel = 9"),
+                (5, "Climber", "pdh_channel = 23"),
+                (6, "Intake", ""),
+            ]
+        )
+    )
+    m = Monitor(load_spec(), roster=roster)
+    Pipeline(m).feed_all(rt.merged(rt.spark(4, 0.0, 2.0), rt.pdh(1, 0.0, 2.0)))
+    heard = {d.device_number: device_dict(m, d)["pdh_channel"] for d in m.devices.values()}
+    assert heard == {4: 9, 1: None}  # the PDH itself is not in the roster
+    missing = {d["name"]: d["pdh_channel"] for d in missing_devices(m)}
+    assert missing == {"Climber": 23, "Intake": None}
