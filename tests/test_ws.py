@@ -144,6 +144,9 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot:
     runtime = runtime_of(app)
     async with live_server(app, settings) as port:
         reducer = Reducer()
+        # The snapshot is built at some tick between these two readings (the loop runs on
+        # while this client connects and reads it): the delta count is bound by both.
+        ticks_before_snapshot = runtime.tick_count
         async with websockets.connect(f"ws://127.0.0.1:{port}/ws") as ws:
             hello = await receive(ws)
             assert hello["type"] == "hello" and hello["protocol"] == 2
@@ -159,6 +162,7 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot:
                 if done_at is None and runtime.sources_done:
                     done_at = time.monotonic()
             ticks = runtime.tick_count - ticks_at_snapshot
+            ticks_most = runtime.tick_count - ticks_before_snapshot
             async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}") as http:
                 devices = (await http.get("/api/devices")).json()
                 buses = (await http.get("/api/buses")).json()
@@ -166,7 +170,7 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot:
                 alarms = (await http.get("/api/alarms")).json()
                 events = (await http.get("/api/events", params={"limit": 10000})).json()
     # one delta per tick (empty ones too), none lost; at most two still in flight
-    assert ticks - 2 <= reducer.deltas <= ticks + 1, (reducer.deltas, ticks)
+    assert ticks - 2 <= reducer.deltas <= ticks_most + 1, (reducer.deltas, ticks, ticks_most)
     assert ticks >= 15
     # devices after their first delta come as patches (the small robot has two devices:
     # the SPARK, whose outage is two status changes, and the PDH; its heartbeat is no device)
