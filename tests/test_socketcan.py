@@ -21,7 +21,9 @@ from typing import Any
 import can.interfaces.socketcan.socketcan as pycan_socketcan
 import pytest
 
+from canwatch.config import Settings
 from canwatch.frame import Frame
+from canwatch.live.runtime import LiveRuntime
 from canwatch.sources.base import SourceStatus
 from canwatch.sources.bus import LiveBusSource, parse_bus_spec
 from canwatch.sources.readers import frame_from_message
@@ -206,6 +208,46 @@ async def test_live_socketcan_bus_reads_in_batches(socketcan_on_unix: Path) -> N
     assert len(batches) < sent / 10, len(batches)
     assert max(map(len, batches)) <= 4 * TARGET_BATCH
     assert source.status is SourceStatus.STOPPED
+
+
+async def test_the_live_tick_takes_every_queued_frame_before_it_judges(
+    socketcan_on_unix: Path, tmp_path: Path
+) -> None:
+    """The tick reads the socket itself (so it judges on every frame up to its time) and
+    puts the reader's own wake-up off: on a quiet bus the reader never has to wake."""
+    source = LiveBusSource(parse_bus_spec("socketcan:can_s0"))
+    runtime = LiveRuntime(Settings(bus_health=False, record_dir=tmp_path / "rec"), [source])
+    sender = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    path = str(socketcan_on_unix / "can_s0.sock")
+    try:
+        await runtime.start()
+        deadline = time.monotonic() + 10
+        while source.status is not SourceStatus.ACTIVE:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.01)
+        reader = source._socketcan
+        assert reader is not None
+        sender.sendto(can_frame(0x02051800 | EFF, bytes(8)), path)
+        while source.stats.frames < 1:  # the reader's batch; it sleeps now
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.01)
+        for n in range(1, 6):
+            for _ in range(3):
+                sender.sendto(can_frame(0x02051800 | EFF, bytes([n] * 8)), path)
+            loop = asyncio.get_running_loop()
+            # no await between sending and the tick: only the tick can have read them
+            runtime.tick()
+            assert source.stats.frames == 1 + 3 * n
+            assert runtime.monitor.buses["can_s0"].frames == 1 + 3 * n
+            timer = reader._timer
+            if timer is not None:  # the reader's wake-up is a whole sleep from now
+                assert timer.when() >= loop.time() + reader._delay - 0.001
+            await asyncio.sleep(0.01)
+        ring = [f.data[0] for f in runtime.ring]
+        assert ring == [0] + [n for n in range(1, 6) for _ in range(3)]  # all, in order
+    finally:
+        sender.close()
+        await runtime.stop()
 
 
 async def test_live_socketcan_bus_that_fails_is_an_error(socketcan_on_unix: Path) -> None:

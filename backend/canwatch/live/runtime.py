@@ -100,6 +100,8 @@ class LiveRuntime:
         self._live_clock: dict[str, tuple[float, float]] = {}  # bus -> (last t, arrival mono)
         self._bus_source: dict[str, FrameSource] = {}  # who delivers each bus
         self._tasks: dict[FrameSource, asyncio.Task[None]] = {}
+        # live buses whose queued frames the tick takes before it judges (SocketCAN)
+        self._takers: list[tuple[Callable[[], Sequence[Frame]], FrameSink]] = []
         self._ticker: asyncio.Task[None] | None = None
         self._frames_every = max(1, math.ceil(settings.delta_hz * FRAMES_INTERVAL - 1e-9))
         self._running = False
@@ -203,9 +205,11 @@ class LiveRuntime:
         if is_live_source(source):
             # a live bus that fails (adapter unplugged, server gone) is reconnected with
             # backoff; see canwatch.sources.supervisor
-            supervisor = SourceSupervisor(
-                source, self._sink_for(source), self._source_lost, self._source_restored
-            )
+            sink = self._sink_for(source)
+            take = getattr(source, "take_queued", None)
+            if take is not None:
+                self._takers.append((take, sink))
+            supervisor = SourceSupervisor(source, sink, self._source_lost, self._source_restored)
             await supervisor.run()
             return
         try:
@@ -313,6 +317,12 @@ class LiveRuntime:
 
     def tick(self) -> SerializedDelta:
         """One tick: advance clocks, flush the recorder, build and fan out one delta."""
+        for take, sink in self._takers:
+            # every frame up to now, judged now; the readers then wake only when the bus
+            # is busy (sources/socketcan.py)
+            batch = take()
+            if batch:
+                sink(batch)
         now = time.monotonic()
         self._advance_clocks()
         self.recordings.tick()

@@ -249,6 +249,24 @@ class LiveBusSource(FrameSource):
             "dropped_frames": self._socketcan.dropped if self._socketcan is not None else None,
         }
 
+    def take_queued(self) -> Sequence[Frame]:
+        """Every frame the SocketCAN reader's socket holds now, counted as the reader's
+        batches are (the live ticker takes them before it judges: sources/socketcan.py);
+        nothing for other interfaces, or while the bus is not active. A failing socket is
+        left to the reader, which is woken to raise it."""
+        reader = self._socketcan
+        if reader is None or self.status is not SourceStatus.ACTIVE:
+            return []
+        try:
+            batch = reader.take()
+        except Exception:
+            reader.wake()
+            return []
+        if batch:
+            self.stats.frames += len(batch)
+            self.stats.batches += 1
+        return batch
+
     async def _open_bus(self) -> can.BusABC:
         # Opening can block for seconds (slcan sleeps after opening the port, USB
         # adapters enumerate), so it runs in a worker thread.

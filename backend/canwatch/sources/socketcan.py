@@ -11,11 +11,15 @@ only the reading is ours:
 - the event loop wakes when the socket is readable, then :func:`drain` takes every
   queued frame with non-blocking ``recvmsg`` calls (at most ``MAX_BATCH``) as one batch;
 - after a batch the reader sleeps long enough for about ``TARGET_BATCH`` frames to
-  arrive (5 to 50 ms), so frames gather in the kernel's receive queue meanwhile and
+  arrive (5 to 250 ms), so frames gather in the kernel's receive queue meanwhile and
   every per-batch cost of the pipeline is paid once per hundred frames. Nothing is late
   in log time: the kernel stamps each frame when it arrives (``SO_TIMESTAMPNS``, the
   stamp python-can reads too), the dashboard's tick is 100 ms anyway, and 100 frames
   are well inside the kernel's queue (about 270 in the default 208 KiB receive buffer);
+- the live ticker takes every queued frame itself before it judges (:meth:`take`, so it
+  sees every frame up to its time) and puts the reader's wake-up off by a whole sleep:
+  the reader then wakes on its own only when the ticker is late or the bus is busy
+  (about 100 frames between two ticks); on a quiet bus never (BENCHMARKS.md, footprint);
 - frames are read exactly as python-can's ``dissect_can_frame`` reads them (a test holds
   the two equal), so DLC, CAN FD lengths and flags mean what they meant through
   ``can.Message``;
@@ -60,10 +64,12 @@ logger = logging.getLogger(__name__)
 
 #: after a batch the reader sleeps long enough for about TARGET_BATCH frames to arrive,
 #: between COALESCE_MIN_S and COALESCE_MAX_S: 50 ms on a 2,000 frames/s bus, 13 ms on a
-#: saturated one (7,800 frames/s; about 100 frames, well inside the kernel's queue)
+#: saturated one (7,800 frames/s; about 100 frames, well inside the kernel's queue), and
+#: on a quiet bus (heartbeats only) longer than the live ticker's 100 ms, which takes
+#: the frames itself before it judges
 TARGET_BATCH: Final = 100
 COALESCE_MIN_S: Final = 0.005
-COALESCE_MAX_S: Final = 0.050
+COALESCE_MAX_S: Final = 0.250
 MAX_BATCH: Final = 5000
 #: asked for; the kernel caps it at net.core.rmem_max (the default, 208 KiB, holds ~270)
 RCVBUF_BYTES: Final = 1 << 20
@@ -341,6 +347,11 @@ class SocketcanReader:
         #: frames the kernel dropped because this socket's queue was full (SO_RXQ_OVFL)
         self.dropped = 0
         self.batches_read = 0
+        #: frames taken by either the reader or the ticker (the rate the sleep is set by)
+        self.frames_read = 0
+        self._delay = COALESCE_MAX_S
+        self._wake: asyncio.Future[None] | None = None
+        self._timer: asyncio.TimerHandle | None = None
         sock.setblocking(False)
         self._bulk: _BulkReceiver | None = (
             _BulkReceiver(sock.fileno())
@@ -371,6 +382,7 @@ class SocketcanReader:
                 if got < BULK_FRAMES:
                     break  # the queue is empty
             self._note_dropped(dropped)
+            self.frames_read += len(batch)
             return batch
         recvmsg = self.sock.recvmsg
         for _ in range(limit):
@@ -385,6 +397,7 @@ class SocketcanReader:
             if count > dropped:
                 dropped = count
         self._note_dropped(dropped)
+        self.frames_read += len(batch)
         return batch
 
     def _note_dropped(self, dropped: int) -> None:
@@ -397,11 +410,29 @@ class SocketcanReader:
             )
             self.dropped = dropped
 
+    def take(self) -> list[Frame]:
+        """Every frame queued now, taken by the live ticker before it judges (so it sees
+        every frame up to its time); the reader's own wake-up is then put off by a whole
+        sleep, so it only wakes when the ticker is late or the bus is busy."""
+        batch = self.drain()
+        timer = self._timer
+        wake = self._wake
+        if timer is not None and wake is not None and not wake.done():
+            timer.cancel()
+            self._timer = wake.get_loop().call_later(self._delay, _ready, wake)
+        return batch
+
+    def wake(self) -> None:
+        """Wake the reader now (the ticker's drain failed: the reader raises it itself)."""
+        if self._wake is not None:
+            _ready(self._wake)
+
     async def batches(self) -> AsyncIterator[Sequence[Frame]]:
         """Batches until the socket fails (the error is raised)."""
         loop = asyncio.get_running_loop()
         fd = self.sock.fileno()
         last = loop.time()
+        counted = self.frames_read
         while True:
             batch = self.drain()
             now = loop.time()
@@ -409,11 +440,19 @@ class SocketcanReader:
                 self.batches_read += 1
                 yield batch
                 if len(batch) >= MAX_BATCH:
-                    last = now
+                    last, counted = now, self.frames_read
                     continue  # more is waiting: take it now
-                rate = len(batch) / max(now - last, 1e-3)
-                last = now
-                await asyncio.sleep(min(COALESCE_MAX_S, max(COALESCE_MIN_S, TARGET_BATCH / rate)))
+                # the rate counts the frames the ticker took meanwhile too
+                rate = (self.frames_read - counted) / max(now - last, 1e-3)
+                last, counted = now, self.frames_read
+                self._delay = min(COALESCE_MAX_S, max(COALESCE_MIN_S, TARGET_BATCH / rate))
+                wake = self._wake = loop.create_future()
+                self._timer = loop.call_later(self._delay, _ready, wake)
+                try:
+                    await wake
+                finally:
+                    self._timer.cancel()
+                    self._timer = self._wake = None
                 continue
             readable = loop.create_future()
             loop.add_reader(fd, _ready, readable)
@@ -421,7 +460,7 @@ class SocketcanReader:
                 await readable
             finally:
                 loop.remove_reader(fd)
-            last = loop.time()
+            last, counted = loop.time(), self.frames_read
 
 
 def _ready(future: asyncio.Future[None]) -> None:
