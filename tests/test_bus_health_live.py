@@ -42,14 +42,38 @@ _SCRIPT = r"""
 import json, pathlib, sys, time
 STATE = pathlib.Path(__STATE__)
 FIXTURES = pathlib.Path(__FIXTURES__)
-dev = sys.argv[-1]
 plan = json.loads((STATE / "plan.json").read_text())
+
+
+def step(dev):
+    step_file = STATE / f"{dev}.step"
+    steps = plan[dev]
+    return steps[min(int(step_file.read_text()) if step_file.exists() else 0, len(steps) - 1)]
+
+
+def link_of(dev, entry):
+    doc = json.loads((FIXTURES / entry["file"]).read_text())
+    link = next(l for l in doc if l.get("ifname") == entry.get("link", l.get("ifname")))
+    link["ifname"] = dev
+    for path, value in entry.get("set", {}).items():
+        *parents, leaf = path.split(".")
+        obj = link
+        for p in parents:
+            obj = obj[p]
+        obj[leaf] = value
+    return link
+
+
+dev = sys.argv[-1]
+if sys.argv[-2:] == ["link", "show"]:  # every link: those whose step is a reading
+    entries = {d: step(d) for d in plan}
+    links = [link_of(d, e) for d, e in entries.items() if isinstance(e, dict)]
+    sys.stdout.write(json.dumps([{"ifname": "lo", "link_type": "loopback"}, *links]))
+    sys.exit(0)
 if dev not in plan:
     sys.stderr.write(f'Device "{dev}" does not exist.\n')
     sys.exit(1)
-step_file = STATE / f"{dev}.step"
-steps = plan[dev]
-entry = steps[min(int(step_file.read_text()) if step_file.exists() else 0, len(steps) - 1)]
+entry = step(dev)
 if entry == "vanished":
     sys.stderr.write(f'Device "{dev}" does not exist.\n')
     sys.exit(1)
@@ -60,21 +84,13 @@ if entry == "exit3":
     sys.exit(3)
 if entry == "hang":
     time.sleep(30)
-doc = json.loads((FIXTURES / entry["file"]).read_text())
-link = next(l for l in doc if l.get("ifname") == entry.get("link", l.get("ifname")))
-link["ifname"] = dev
-for path, value in entry.get("set", {}).items():
-    *parents, leaf = path.split(".")
-    obj = link
-    for p in parents:
-        obj = obj[p]
-    obj[leaf] = value
-sys.stdout.write(json.dumps([link]))
+sys.stdout.write(json.dumps([link_of(dev, entry)]))
 """
 
 
 class FakeIp:
-    """An executable ``ip`` answering ``ip -details -statistics -json link show dev X``."""
+    """An executable ``ip`` answering ``ip -details -statistics -json link show dev X``
+    and, for every link, ``... link show`` (the buses whose step is a reading)."""
 
     def __init__(self, tmp_path: Path) -> None:
         self.dir = tmp_path / "fake-ip"

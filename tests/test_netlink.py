@@ -188,7 +188,9 @@ def test_counter_reset_is_a_new_baseline() -> None:
 
 
 class FakeIp:
-    """Answers ``ip ... dev BUS`` from fixtures, swappable per bus between polls."""
+    """Answers ``ip ... dev BUS`` from fixtures, swappable per bus between polls, and
+    ``ip ... link show`` (every link) with the links of every answer that is one (or
+    ``answers["*"]``)."""
 
     def __init__(self, answers: dict[str, str | CommandResult | Exception]) -> None:
         self.answers = answers
@@ -196,7 +198,17 @@ class FakeIp:
 
     async def __call__(self, argv: Sequence[str], timeout: float) -> CommandResult:
         self.calls.append(list(argv))
-        answer = self.answers[argv[-1]]
+        if argv[-1] == "show":  # every link, as ip lists them: the buses that answer one
+            answer = self.answers.get("*") or json.dumps(
+                [
+                    link
+                    for a in self.answers.values()
+                    if isinstance(a, str)
+                    for link in json.loads(a)
+                ]
+            )
+        else:
+            answer = self.answers[argv[-1]]
         if isinstance(answer, Exception):
             raise answer
         if isinstance(answer, CommandResult):
@@ -215,15 +227,10 @@ async def test_poller_reports_changes_per_bus() -> None:
     # can_s1's answer names can_s0: the bus asked for is not in it
     assert [c.kind for c in await poller.poll_once()] == ["unavailable"]
     assert poller.errors == {"can_s1": "can_s1 is not a CAN interface"}
-    assert fake.calls[0] == [
-        "ip",
-        "-details",
-        "-statistics",
-        "-json",
-        "link",
-        "show",
-        "dev",
-        "can_s0",
+    # one ip for every link; can_s1 was not in it, so it was asked for on its own
+    assert fake.calls == [
+        ["ip", "-details", "-statistics", "-json", "link", "show"],
+        ["ip", "-details", "-statistics", "-json", "link", "show", "dev", "can_s1"],
     ]
 
     fake.answers["can_s1"] = fixture("can_s1_bus_off.json")
@@ -238,6 +245,41 @@ async def test_poller_reports_changes_per_bus() -> None:
     snap = poller.snapshot()
     assert [row["bus"] for row in snap] == ["can_s0", "can_s1"]
     assert snap[1]["state"] == "BUS-OFF" and snap[1]["error"] is None
+
+
+async def test_poller_reads_every_bus_with_one_ip_call() -> None:
+    fake = FakeIp(
+        {
+            "can_s0": fixture("can_s0_error_active.json"),
+            "can_s1": fixture("can_s1_bus_off.json"),
+        }
+    )
+    poller = BusHealthPoller(["can_s0", "can_s1"], runner=fake, clock=lambda: 100.0)
+    changes = await poller.poll_once()
+    assert [(c.bus, c.kind) for c in changes] == [("can_s1", "state_changed")]
+    assert poller.latest["can_s0"].state is CanState.ERROR_ACTIVE
+    assert poller.latest["can_s1"].state is CanState.BUS_OFF
+    assert fake.calls == [["ip", "-details", "-statistics", "-json", "link", "show"]]
+    # the one call fails: every bus is read on its own, each with its own answer
+    fake.answers["*"] = CommandResult(1, b"", b"Cannot send dump request\n")
+    assert await poller.poll_once() == []
+    assert [c[-1] for c in fake.calls[1:]] == ["show", "can_s0", "can_s1"]
+    assert not poller.errors
+    fake.answers["*"] = "[{},{}]"  # links with nothing in them: not a reading of any bus
+    fake.answers["can_s1"] = CommandResult(1, b"", b'Device "can_s1" does not exist.\n')
+    (change,) = await poller.poll_once()
+    assert (change.bus, change.kind) == ("can_s1", "unavailable")
+    assert poller.errors == {"can_s1": 'Device "can_s1" does not exist.'}
+    # the one call still does not show it: the reason stands without asking again
+    del fake.answers["*"]
+    asked = len(fake.calls)
+    assert await poller.poll_once() == []
+    assert fake.calls[asked:] == [["ip", "-details", "-statistics", "-json", "link", "show"]]
+    assert poller.errors == {"can_s1": 'Device "can_s1" does not exist.'}
+    fake.answers["can_s1"] = fixture("can_s1_bus_off.json")  # plugged back in
+    changes = await poller.poll_once()
+    assert [(c.bus, c.kind) for c in changes] == [("can_s1", "available")]
+    assert not poller.errors and len(fake.calls) == asked + 2
 
 
 async def test_poller_failures_reported_once() -> None:

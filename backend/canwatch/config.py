@@ -240,9 +240,10 @@ class Settings(BaseSettings, MonitorOptions):
     nt_events: bool = Field(default=False, description="also publish every event's text")
 
     # ---------------------------------------------------------------- bus health (Linux)
-    # Every `socketcan:` bus is polled with `ip -details -statistics -json link show dev
-    # CHANNEL` (canwatch.sources.netlink); nothing else is, unless listed in
-    # bus_health_extra (an interface read by another program, or a test's fake `ip`).
+    # Every `socketcan:` bus is polled with `ip -details -statistics -json link show` (one
+    # call for all; `... dev CHANNEL` for one it does not list: canwatch.sources.netlink);
+    # nothing else is, unless listed in bus_health_extra (an interface read by another
+    # program, or a test's fake `ip`).
     bus_health: bool = Field(
         default=True, description="poll the kernel's CAN controller state and error counters"
     )

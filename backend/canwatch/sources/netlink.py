@@ -6,7 +6,8 @@ all of it per interface and ``ip`` prints it::
 
     ip -details -statistics -json link show dev can_s0
 
-This module polls that command once a second per bus and turns the JSON into a
+This module polls that command once a second (one call for every bus, then one for each
+bus that call did not show) and turns the JSON into a
 :class:`BusHealth`, including the four counters FRC teams know from the Driver
 Station's CAN diagnostics:
 
@@ -42,9 +43,10 @@ SocketCAN (SystemCore, a laptop, the Docker image), its JSON is a stable interfa
 a netlink client would mean a dependency or a few hundred lines of struct packing for
 a once-a-second read. Each call is bounded in time and output.
 
-Why one call per bus and not ``ip link show type can``: iproute2 6.1 answers that filter
-with empty objects (``[{},{},{}]``), and one call per bus also keeps a missing adapter
-from hiding the others.
+Why every link and not ``ip link show type can``: iproute2 6.1 answers that filter with
+empty objects (``[{},{},{}]``); the links are filtered here by ``link_type``. A bus that
+call does not show (a missing adapter), or every bus when it fails, is read with its own
+``dev`` call, so one bus never hides the others and each keeps its own reason.
 
 Why one long module: parsing the ``ip`` JSON, judging changes and polling share one
 data model (:class:`BusHealth`); the parser alone is half of it, for the quirks above.
@@ -55,6 +57,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import re
 import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
@@ -72,6 +75,8 @@ __all__ = [
     "parse_ip_link_json",
     "run_command",
 ]
+
+logger = logging.getLogger(__name__)
 
 POLL_INTERVAL_S: Final = 1.0
 COMMAND_TIMEOUT_S: Final = 2.0
@@ -503,13 +508,14 @@ class BusHealthPoller:
         self.polls = 0
         self.last_poll_t: float | None = None  # ``clock()`` time of the latest poll
 
-    def command(self, bus: str) -> list[str]:
-        return [self.ip, "-details", "-statistics", "-json", "link", "show", "dev", bus]
+    def command(self, bus: str | None = None) -> list[str]:
+        """``ip`` for one bus, or for every link (``bus`` None)."""
+        argv = [self.ip, "-details", "-statistics", "-json", "link", "show"]
+        return argv if bus is None else [*argv, "dev", bus]
 
-    async def read(self, bus: str) -> BusHealth:
-        """One bus's health now; raises with a one-line reason when it cannot be read."""
+    async def _run_ip(self, argv: list[str]) -> str:
         try:
-            result = await self._runner(self.command(bus), self.timeout)
+            result = await self._runner(argv, self.timeout)
         except FileNotFoundError:
             raise OSError(f"{self.ip!r} not found: bus health needs iproute2 (Linux)") from None
         except TimeoutError:
@@ -517,17 +523,47 @@ class BusHealthPoller:
         if result.returncode != 0:
             reason = result.stderr.decode("utf-8", "replace").strip().splitlines()
             raise OSError(reason[0] if reason else f"{self.ip} exited {result.returncode}")
-        links = parse_ip_link_json(result.stdout.decode("utf-8", "replace"))
-        for health in links:
+        return result.stdout.decode("utf-8", "replace")
+
+    async def read(self, bus: str) -> BusHealth:
+        """One bus's health now; raises with a one-line reason when it cannot be read."""
+        for health in parse_ip_link_json(await self._run_ip(self.command(bus))):
             if health.bus == bus:
                 return health
         raise OSError(f"{bus} is not a CAN interface")
 
+    async def read_all(self) -> dict[str, BusHealth]:
+        """Every CAN link's health from one ``ip`` call (bus name -> reading)."""
+        links = parse_ip_link_json(await self._run_ip(self.command()))
+        return {health.bus: health for health in links}
+
+    async def _read_buses(self) -> list[BusHealth | BaseException]:
+        # One ``ip`` for all the buses when there are several (each call costs about
+        # 3 ms of CPU: BENCHMARKS.md, footprint). A bus that call does not show is read
+        # on its own the first time, so its reason (``Device "can_s4" does not exist.``,
+        # a timeout) is its own; while the one call goes on not showing it, that reason
+        # stands without asking again. When the one call fails, every bus is read on its
+        # own as before: one bus never hides the others.
+        found: dict[str, BusHealth] | None = None
+        if len(self.buses) > 1:
+            try:
+                found = await self.read_all()
+            except (OSError, IpLinkParseError) as exc:
+                logger.debug("one ip call for every bus failed: %s", exc)
+        by_bus: dict[str, BusHealth | BaseException] = dict(found or {})
+        missing = [bus for bus in self.buses if bus not in by_bus]
+        if found is not None:
+            for bus in missing:
+                if bus in self.errors:  # still not there: the same reason
+                    by_bus[bus] = OSError(self.errors[bus])
+            missing = [bus for bus in missing if bus not in by_bus]
+        alone = await asyncio.gather(*(self.read(bus) for bus in missing), return_exceptions=True)
+        by_bus.update(zip(missing, alone, strict=True))
+        return [by_bus[bus] for bus in self.buses]
+
     async def poll_once(self) -> list[BusHealthChange]:
-        """Read every bus once (concurrently) and return the changes, bus by bus."""
-        results = await asyncio.gather(
-            *(self.read(bus) for bus in self.buses), return_exceptions=True
-        )
+        """Read every bus once and return the changes, bus by bus."""
+        results = await self._read_buses()
         t = self._clock()
         self.polls += 1
         self.last_poll_t = t
