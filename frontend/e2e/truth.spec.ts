@@ -105,6 +105,11 @@ test.describe('desktop 1280x800', () => {
     await pdh.click();
     const detail = page.getByTestId('device-detail');
     await expect(detail).toContainText('12.297 V'); // the PDH's status 4, decoded with its unit
+    // power: the PDH's total current (status 4 says 40 A) and its channels' currents
+    await expect(detail.getByTestId('power-total')).toHaveText('Total current 40.0 A');
+    await expect(detail.getByTestId('power-channel').first()).toContainText(/^0\s*\d+\.\d A/);
+    // the match bar: battery now and its minimum this match (Q42, from the server)
+    await expect(page.getByTestId('match-battery')).toHaveText(`batt ${BATTERY_V}, min ${BATTERY_V}`);
     await expect(detail.getByTestId('api-arbitration-id').first()).toHaveText('0x08051801');
     await expect(detail.getByTestId('api-payload').first()).toHaveText(/^([0-9A-F]{2}\s*){8}$/);
     // names are never cut, even with the detail open beside the table
@@ -118,9 +123,12 @@ test.describe('desktop 1280x800', () => {
   test("a fresh page's load chart starts with the server's history", async ({ page, dashboard }) => {
     await dashboard.open('buses');
     const figure = page.locator(`[data-testid="bus-chart-figure"]`).first();
-    // the first points the chart shows are the server's last minutes, not one delta's
-    await expect.poll(async () => Number(await figure.getAttribute('data-points')), { timeout: 15_000 }).toBeGreaterThan(0);
-    expect(Number(await figure.getAttribute('data-points'))).toBeGreaterThanOrEqual(10);
+    // the first points the chart shows are the server's last minutes, not one delta's. The
+    // first delta may be drawn before the history answers (one point), so wait for the
+    // history; 8 s is less than live deltas alone need for 10 one-second windows.
+    await expect
+      .poll(async () => Number(await figure.getAttribute('data-points')), { timeout: 8_000 })
+      .toBeGreaterThanOrEqual(10);
   });
 
   test('recordings: start and stop from the dashboard, then the list with downloads', async ({ page, dashboard }) => {

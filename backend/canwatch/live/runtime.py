@@ -412,8 +412,21 @@ class LiveRuntime:
                 self.spec, self.bus_now(name), self.wall_clock(name)
             )
             if live is not None:
+                live["match_min_voltage"] = self.monitor.match_log.current_min_voltage
                 out.append(live)
         return out
+
+    def match_reports(self) -> list[dict[str, Any]]:
+        """Every match since start-up (the current one live), oldest first."""
+        from canwatch.match_report import match_reports
+
+        return match_reports(self.monitor)
+
+    def device_health(self) -> list[dict[str, Any]]:
+        """Firmware, resets and fault chips of every device with something to say."""
+        from canwatch.report import device_health
+
+        return device_health(self.monitor)
 
     def alarm_dicts(self) -> list[dict[str, Any]]:
         return [a.to_dict() for a in self.monitor.alarms.ordered()]

@@ -109,8 +109,9 @@ export function buildLog(opts: { brief?: boolean; durationS?: number } = {}): st
       }
     }
     if (ms % 50 === 0) {
-      // a power distribution hub (type 8, REV) with changing channel currents
-      lines.push(`${stamp} ${hex8(frcId(8, 5, 6, 0, 1))}#${byte(ms / 50)}10203040506070`);
+      // a power distribution hub (type 8, REV) with changing channel currents; bits 30,
+      // 31, 62 and 63 (channels 0-3 breaker faults) clear: no breaker tripped
+      lines.push(`${stamp} ${hex8(frcId(8, 5, 6, 0, 1))}#${byte(ms / 50)}10203040506030`);
     }
     if (ms % 20 === 0) {
       // its status 4: battery 12.3 V (1574 x 0.0078125), system enabled, 40 A total
