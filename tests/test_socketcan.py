@@ -236,12 +236,13 @@ async def test_the_live_tick_takes_every_queued_frame_before_it_judges(
                 sender.sendto(can_frame(0x02051800 | EFF, bytes([n] * 8)), path)
             loop = asyncio.get_running_loop()
             # no await between sending and the tick: only the tick can have read them
+            before_tick = loop.time()  # the tick puts the wake-up off from its own time
             runtime.tick()
             assert source.stats.frames == 1 + 3 * n
             assert runtime.monitor.buses["can_s0"].frames == 1 + 3 * n
             timer = reader._timer
             if timer is not None:  # the reader's wake-up is a whole sleep from now
-                assert timer.when() >= loop.time() + reader._delay - 0.001
+                assert timer.when() >= before_tick + reader._delay - 0.001
             await asyncio.sleep(0.01)
         ring = [f.data[0] for f in runtime.ring]
         assert ring == [0] + [n for n in range(1, 6) for _ in range(3)]  # all, in order
