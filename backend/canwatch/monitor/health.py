@@ -19,6 +19,10 @@ speed and in any batch sizes gives the same events.
 - ``firmware_mismatch``: devices of one model on different firmware (info);
 - the hint on ``device_offline``: lost power, lost CAN, brownout, or what several
   devices that dropped together share (bus, the roster's wiring order).
+
+Why one long module (~770 lines): every judgment above reads the same per-device health
+state and brownout episode, and the dropout hint needs all of them at once (a reset, a
+breaker, a brownout, the devices silent beside it); split, each part would re-derive it.
 """
 
 from __future__ import annotations
