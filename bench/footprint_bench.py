@@ -218,6 +218,28 @@ def proc_cpu_s(pid: int) -> float:
     return sum(int(fields[i]) for i in (11, 12, 13, 14)) / CLK_TCK
 
 
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds of each thread of ``pid``, keyed ``tid name``."""
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            name = (task / "comm").read_text().strip()
+            out[f"{task.name} {name}"] = (int(fields[11]) + int(fields[12])) / CLK_TCK
+    return out
+
+
+def print_slices(path: Path, elapsed: float) -> None:
+    """The main thread's time in the shim's timed calls over the window (see the shim)."""
+    lines = path.read_text().splitlines()
+    first, last = json.loads(lines[-2]), json.loads(lines[-1])
+    for key in sorted(last, key=lambda k: first[k][0] - last[k][0]):
+        spent = last[key][0] - first[key][0]
+        calls = last[key][1] - first[key][1]
+        per = f", {spent / calls * 1e6:7.1f} us per call" if calls else ""
+        print(f"    {key:<36} {spent / elapsed * 100:5.2f} % of one core, {calls / elapsed:7.1f} calls/s{per}")
+
+
 def proc_mem_mb(pid: int) -> tuple[float, float]:
     rss = hwm = 0.0
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -280,6 +302,8 @@ def one_run(
     extra_env: dict[str, str] | None = None,
     nt_on: bool = True,
     dashboards: int = 1,
+    py_spy: tuple[str, Path] | None = None,
+    per_thread: bool = False,
 ) -> Run:
     nt, nt_port = start_nt_server(workdir)
     buses = [f"can_s{i}" for i in range(load.buses)]
@@ -342,8 +366,33 @@ def one_run(
         started, cpu0 = time.monotonic(), proc_cpu_s(proc.pid)
         msgs0 = sum(b.messages for b in boards)
         bytes0 = sum(b.bytes for b in boards)
+        threads0 = thread_cpu_s(proc.pid) if per_thread else {}
+        slices = env.get("CANWATCH_BENCH_SLICES")
+        if slices:
+            os.kill(proc.pid, signal.SIGUSR1)  # the shim writes its sums at the start
+
+        spy = None
+        if py_spy is not None:
+            # a sampling profiler from outside: it barely slows the server, unlike cProfile
+            exe, out = py_spy
+            spy = subprocess.Popen(
+                [exe, "record", "--pid", str(proc.pid), "--duration", str(int(window)),
+                 "--rate", "250", "--format", "raw", *os.environ.get("PY_SPY_EXTRA", "").split(), "--threads", "--output", str(out)],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )  # fmt: skip
         time.sleep(window)
+        if spy is not None:
+            spy.wait(30)
         elapsed, cpu1 = time.monotonic() - started, proc_cpu_s(proc.pid)
+        if slices:
+            os.kill(proc.pid, signal.SIGUSR1)  # and at the end of the window
+            time.sleep(0.5)
+            print_slices(Path(slices), elapsed)
+        if per_thread:
+            for key, spent in sorted(thread_cpu_s(proc.pid).items()):
+                share = (spent - threads0.get(key, 0.0)) / elapsed * 100.0
+                if share >= 0.05:
+                    print(f"    thread {key}: {share:.2f} % of one core")
         frames1 = int(httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=10).json()["frames"])
         dropped_window = sum(s.dropped for s in senders) - dropped0
         msgs = (sum(b.messages for b in boards) - msgs0) / max(1, dashboards)
@@ -453,6 +502,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="write a cProfile of the server (CPU time) over warm-up and window",
     )  # fmt: skip
     p.add_argument(
+        "--slices", type=Path, metavar="FILE.jsonl",
+        help="time the shim's named calls on the main thread's CPU clock over the window",
+    )  # fmt: skip
+    p.add_argument("--threads", action="store_true", help="print each thread's CPU share")
+    p.add_argument(
+        "--py-spy", nargs=2, metavar=("PY_SPY", "OUT.txt"),
+        help="sample the server with this py-spy over the window (collapsed stacks of running threads)",
+    )  # fmt: skip
+    p.add_argument(
         "--env", action="append", default=[], metavar="KEY=VALUE",
         help="an environment variable for the server (experiments: CANWATCH_BUS_HEALTH=false)",
     )  # fmt: skip
@@ -473,6 +531,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 seconds = args.warmup + args.window + 5
                 make = demo_traffic if load.demo else synthetic_traffic
                 traffic = make(load, seconds)
+                if args.slices is not None:
+                    extra["CANWATCH_BENCH_SLICES"] = str(args.slices.resolve())
                 if args.profile is not None:
                     extra["CANWATCH_BENCH_PROFILE"] = str(args.profile.resolve())
                 runs = []
@@ -480,6 +540,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     run = one_run(
                         load, traffic, profile, args.warmup, args.window, Path(tmp), extra,
                         nt_on=not args.no_nt, dashboards=args.dashboards,
+                        py_spy=(args.py_spy[0], Path(args.py_spy[1])) if args.py_spy else None,
+                        per_thread=args.threads,
                     )  # fmt: skip
                     runs.append(run)
                 s = summarize(runs)

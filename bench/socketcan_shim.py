@@ -17,7 +17,10 @@ then canwatch's whole server. Where the socket comes from:
     CANWATCH_BENCH_SOCKET_DIR=/tmp/x python bench/socketcan_shim.py serve --bus socketcan:can_s0
 
 With ``$CANWATCH_BENCH_PROFILE`` set to a file, the server runs under cProfile (timed on
-CPU time, not wall time) and writes the profile there on SIGUSR1.
+CPU time, not wall time) and writes the profile there on SIGUSR1. With
+``$CANWATCH_BENCH_SLICES`` set to a file, the calls named in ``SLICED`` are timed on their
+thread's CPU clock (``time.thread_time``, inclusive, a few hundred ns each) and the sums
+are written there as JSON on SIGUSR1: where the main thread's time goes, undistorted.
 """
 
 from __future__ import annotations
@@ -49,6 +52,90 @@ def bind_socket(sock: socket.socket, channel: str = "can0") -> None:
     sock.bind(os.path.join(SOCKET_DIR, f"{channel}.sock"))
 
 
+#: (module, class or None for a module function, name) timed by $CANWATCH_BENCH_SLICES
+SLICED = (
+    ("canwatch.live.runtime", "LiveRuntime", "tick"),
+    ("canwatch.live.delta", "DeltaBuilder", "build"),
+    ("canwatch.live.delta", "DeltaBuilder", "_changed_devices"),
+    ("canwatch.live.delta", "DeltaBuilder", "collect_frames"),
+    ("canwatch.live.networktables", "NtPublisher", "tick"),
+    ("canwatch.pipeline", "Pipeline", "feed"),
+    ("canwatch.sources.socketcan", "SocketcanReader", "drain"),
+    ("canwatch.sources.netlink", "BusHealthPoller", "poll_once"),
+    ("canwatch.api.ws", "WsClient", "on_tick"),
+    ("canwatch.live.runtime", "LiveRuntime", "_advance_clocks"),
+    ("canwatch.live.runtime", "LiveRuntime", "clocks"),
+    ("canwatch.record", "RecordingStore", "tick"),
+    ("canwatch.live.delta", "DeltaBuilder", "_changed_buses"),
+    ("canwatch.live.delta", "DeltaBuilder", "_changed_match"),
+    ("canwatch.live.delta", "DeltaBuilder", "_changed_sources"),
+    ("canwatch.sources.bus", "LiveBusSource", "take_queued"),
+    ("canwatch.monitor.monitor", "Monitor", "process"),
+    ("canwatch.monitor.monitor", "Monitor", "advance"),
+    ("canwatch.monitor.monitor", None, "_flush_bits"),
+    ("canwatch.monitor.health", "HealthWatch", "frame"),
+    ("canwatch.monitor.heartbeat", "HeartbeatWatch", "frame"),
+    ("canwatch.monitor.monitor", "Monitor", "_device_frame"),
+    ("canwatch.monitor.monitor", "Monitor", "_windows_closed"),
+)
+
+
+def _slice(path: str) -> None:
+    import functools
+    import importlib
+    import json
+    import signal
+    import time
+
+    spent: dict[str, list[float]] = {}
+    clock = time.thread_time
+    for module, cls_name, name in SLICED:
+        owner = importlib.import_module(module)
+        cls = getattr(owner, cls_name) if cls_name else owner  # None: a module function
+        fn = getattr(cls, name)
+        key = f"{cls_name or module.rsplit('.', 1)[1]}.{name}"
+        acc = spent.setdefault(key, [0.0, 0])
+
+        def wrap(fn: object = fn, acc: list[float] = acc) -> object:
+            @functools.wraps(fn)  # type: ignore[arg-type]
+            def timed(*args: object, **kwargs: object) -> object:
+                t0 = clock()
+                try:
+                    return fn(*args, **kwargs)  # type: ignore[operator]
+                finally:
+                    acc[0] += clock() - t0
+                    acc[1] += 1
+
+            return timed
+
+        setattr(cls, name, wrap())
+
+    import gc
+
+    started: list[float] = [0.0]
+    for gen in range(3):
+        spent.setdefault(f"gc.gen{gen}", [0.0, 0])
+
+    def on_gc(phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            started[0] = clock()
+        else:
+            acc = spent[f"gc.gen{info['generation']}"]
+            acc[0] += clock() - started[0]
+            acc[1] += 1
+
+    gc.callbacks.append(on_gc)
+
+    def dump(_sig: int, _frame: object) -> None:
+        # the handler runs on the main thread: its clock is the loop's whole CPU time
+        out = {k: [round(v[0], 6), int(v[1])] for k, v in spent.items()}
+        out["main_thread"] = [round(clock(), 6), 0]
+        with open(path, "a") as f:
+            f.write(json.dumps(out) + "\n")
+
+    signal.signal(signal.SIGUSR1, dump)
+
+
 def main() -> int:
     if not SOCKET_DIR and not SOCKET_FDS:
         print("socketcan_shim: set CANWATCH_BENCH_SOCKET_FDS or ..._DIR", file=sys.stderr)
@@ -61,6 +148,9 @@ def main() -> int:
     logging.getLogger("can.interfaces.socketcan.socketcan").setLevel(logging.CRITICAL)
     from canwatch.cli import main as canwatch_main
 
+    slices_path = os.environ.get("CANWATCH_BENCH_SLICES")
+    if slices_path:
+        _slice(slices_path)
     profile_path = os.environ.get("CANWATCH_BENCH_PROFILE")
     if profile_path:
         import cProfile

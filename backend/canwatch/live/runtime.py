@@ -50,6 +50,9 @@ from canwatch.text import printable
 
 logger = logging.getLogger(__name__)
 
+#: live frames waiting for the tick past which a batch is processed at once (a tick
+#: late by seconds, or a ticker that fails): the wait stays bounded
+PENDING_FRAMES = 20_000
 FRAMES_INTERVAL = 0.1  # frames messages (cansniffer view): at most 10 per second per client
 SNAPSHOT_EVENTS = 200  # newest events in a snapshot
 _SNAPSHOT_HEAD = '{"type":"snapshot","seq":'
@@ -102,6 +105,9 @@ class LiveRuntime:
         self._tasks: dict[FrameSource, asyncio.Task[None]] = {}
         # live buses whose queued frames the tick takes before it judges (SocketCAN)
         self._takers: list[tuple[Callable[[], Sequence[Frame]], FrameSink]] = []
+        # live batches waiting for the tick (source, frames, monotonic arrival)
+        self._pending: list[tuple[FrameSource, Sequence[Frame], float]] = []
+        self._pending_frames = 0
         self._ticker: asyncio.Task[None] | None = None
         self._frames_every = max(1, math.ceil(settings.delta_hz * FRAMES_INTERVAL - 1e-9))
         self._running = False
@@ -166,6 +172,7 @@ class LiveRuntime:
                 SourceStatus.WAITING,
             ):
                 source.set_status(SourceStatus.STOPPED)
+        self._flush_pending()  # nothing received is lost: into the monitor and the recording
         self.recordings.stop()
 
     @property
@@ -175,31 +182,65 @@ class LiveRuntime:
 
     # ------------------------------------------------------------ hot path
     def _sink_for(self, source: FrameSource) -> FrameSink:
-        pipeline_feed = self.pipeline.feed
-        ring_extend = self.ring.extend
-        recordings = self.recordings
-        bus_source = self._bus_source
-        live = is_live_source(source)
-        clock = self._live_clock
+        """The sink a source's batches go to.
+
+        A replay or the demo is processed batch by batch as it comes. A live source's
+        batches wait for the next tick, which takes every bus's queued frames too and
+        processes all of them as ONE batch before it judges (:meth:`_flush_pending`):
+        nothing is judged later in log time (timing runs on frame timestamps, and the
+        tick is when anything is judged or sent), but the monitor's per-batch cost, a
+        few hundred microseconds on a cold core beside a robot program, is paid 10 times
+        a second instead of once per reader wake-up and bus (BENCHMARKS.md, footprint).
+        Without a running ticker (a test driving the runtime), or once PENDING_FRAMES
+        wait, a live batch is processed at once."""
+        if not is_live_source(source):
+            process = self._process
+
+            def sink(batch: Sequence[Frame]) -> None:
+                process(batch)
+                for bus in {f.bus for f in batch}:
+                    self._bus_source.setdefault(bus, source)
+
+            return sink
+        pending = self._pending
         monotonic = time.monotonic
 
-        def sink(batch: Sequence[Frame]) -> None:
-            pipeline_feed(batch)
-            ring_extend(batch)
-            self.ring_total += len(batch)
-            if recordings.active is not None:
-                recordings.write(batch)
-            if live:
-                arrived = monotonic()
-                for bus, t in {f.bus: f.timestamp for f in batch}.items():
-                    clock[bus] = (t, arrived)
-                    if bus not in bus_source:
-                        bus_source[bus] = source
-            else:
-                for bus in {f.bus for f in batch}:
-                    bus_source.setdefault(bus, source)
+        def live_sink(batch: Sequence[Frame]) -> None:
+            if not batch:
+                return
+            pending.append((source, batch, monotonic()))
+            self._pending_frames += len(batch)
+            if self._ticker is None or self._pending_frames >= PENDING_FRAMES:
+                self._flush_pending()
 
-        return sink
+        return live_sink
+
+    def _process(self, batch: Sequence[Frame]) -> None:
+        """One batch through the pipeline, the raw-frame ring and the recorder."""
+        self.pipeline.feed(batch)
+        self.ring.extend(batch)
+        self.ring_total += len(batch)
+        if self.recordings.active is not None:
+            self.recordings.write(batch)
+
+    def _flush_pending(self) -> None:
+        """Process every live batch waiting, as one batch, then move the live clocks."""
+        pending = self._pending
+        if not pending:
+            return
+        waiting = pending[:]
+        pending.clear()
+        self._pending_frames = 0
+        self._process(
+            waiting[0][1] if len(waiting) == 1 else [f for _, b, _ in waiting for f in b]
+        )
+        clock = self._live_clock
+        bus_source = self._bus_source
+        for source, batch, arrived in waiting:
+            for bus, t in {f.bus: f.timestamp for f in batch}.items():
+                clock[bus] = (t, arrived)
+                if bus not in bus_source:
+                    bus_source[bus] = source
 
     async def _run_source(self, source: FrameSource) -> None:
         if is_live_source(source):
@@ -233,6 +274,7 @@ class LiveRuntime:
 
     def _source_lost(self, source: FrameSource, exc: BaseException) -> None:
         """A live source failed (first failure, not every retry): alarm until it is back."""
+        self._flush_pending()  # the frames before it first
         t = self.log_now() or 0.0
         bus = self._source_bus(source)
         message = (
@@ -248,6 +290,7 @@ class LiveRuntime:
             self.on_source_failed(source, exc)
 
     def _source_restored(self, source: FrameSource, down_s: float) -> None:
+        self._flush_pending()  # the frames before it first
         self.monitor.alarms.clear(f"source_lost:{source.name}")
         self.monitor.events.emit(
             self.log_now() or 0.0,
@@ -260,6 +303,7 @@ class LiveRuntime:
         )
 
     def _source_failed(self, source: FrameSource, exc: BaseException) -> None:
+        self._flush_pending()  # the frames before it first
         bus = self._source_bus(source)
         self.monitor.events.emit(
             self.log_now() or 0.0,
@@ -323,6 +367,7 @@ class LiveRuntime:
             batch = take()
             if batch:
                 sink(batch)
+        self._flush_pending()
         now = time.monotonic()
         self._advance_clocks()
         self.recordings.tick()

@@ -88,6 +88,7 @@ from __future__ import annotations
 
 import math
 import struct
+from array import array
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -191,7 +192,7 @@ def _crc15_table() -> tuple[int, ...]:
 _CRC15 = _crc15_table()  # register after one byte, from 0
 
 
-def _crc15_word_table() -> tuple[int, ...]:
+def _crc15_word_table() -> list[int]:
     """Register after 16 bits w from 0, i.e. (w * x^15) mod G.
 
     Feeding a 16-bit word w into register r gives table[r << 1 ^ w] (r has 15 bits,
@@ -203,10 +204,12 @@ def _crc15_word_table() -> tuple[int, ...]:
         c = _CRC15[hi]
         base = (_CRC15[c >> 7 & 0xFF] ^ c << 8) & 0x7FFF
         out.extend(base ^ lo for lo in _CRC15)
-    return tuple(out)
+    return out
 
 
-_CRC15_WORD = _crc15_word_table()
+# 16-bit entries in 128 KiB (a tuple of ints is 2.5 MB in scattered objects: two cache
+# misses a lookup on a core the robot program shares, where the per-frame count runs)
+_CRC15_WORD = array("H", _crc15_word_table())
 # big-endian 16-bit words of a payload of n bytes (a trailing odd byte is left over)
 _WORDS = tuple(struct.Struct(">" + "H" * (n // 2)) for n in range(65))
 
@@ -353,10 +356,6 @@ def _compute(
 _STUFF3 = _stuff_table(3)
 _STUFF11 = _widen(_STUFF3, 3, _STUFF8, 8)
 _FIRST_CHUNK = {3: _STUFF3, 7: _STUFF7, 11: _STUFF11, 15: _STUFF15}
-_STATE_16 = 0x70000  # the state field of a _STUFF16_SHIFTED entry, already << 16
-_STUFF16_SHIFTED: list[int] = list(
-    map([(e & 7) << 16 | (e >> 3) << 24 for e in range(256)].__getitem__, _STUFF16)
-)
 _UNPACK_8 = struct.Struct(">HHHH").unpack
 _EXTENDED_HEADER_BITS = 39  # SOF, id 11, SRR, IDE, id 18, RTR, r1, r0, DLC 4
 _BASE_HEADER_BITS = 19  # SOF, id 11, RTR, IDE, r0, DLC 4
@@ -403,34 +402,33 @@ def plain_bits(arb_id: int, extended: bool, data: bytes) -> int:
     return width + 8 * n + 15 + stuff + _CLASSIC_TRAILER
 
 
-def _plain8(state16: int, crc2: int, fixed: int, data: bytes) -> int:
-    """8-byte payload after a header that left stuffing state16 >> 16 and CRC crc2 >> 1.
+def _plain8(state: int, crc: int, fixed: int, data: bytes) -> int:
+    """8-byte payload after a header that left stuffing ``state`` and CRC ``crc``.
 
     ``fixed`` is every bit but the payload's and the CRC's stuff bits. Four unrolled
-    16-bit steps; the stuff counts add up in the entries' top bits (at most 4 per step,
-    and the state fields, at most 7 each, stay below bit 24).
+    16-bit steps on the compact tables (bytes and a 16-bit array, 640 KiB together):
+    on a cold core, as beside a robot program, a table of Python objects costs more in
+    cache misses than its lookups save (BENCHMARKS.md, footprint).
     """
     w0: int
     w1: int
     w2: int
     w3: int
     w0, w1, w2, w3 = _UNPACK_8(data)
-    table = _STUFF16_SHIFTED
-    e = table[state16 | w0]
-    acc = e
-    e = table[e & _STATE_16 | w1]
-    acc += e
-    e = table[e & _STATE_16 | w2]
-    acc += e
-    e = table[e & _STATE_16 | w3]
-    acc += e
-    crc16 = _CRC15_WORD
-    crc = crc16[crc16[crc16[crc16[crc2 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
-    return fixed + (acc >> 24) + (_STUFF15[(e & _STATE_16) >> 1 | crc] >> 3)
+    table = _STUFF16
+    e = table[state << 16 | w0]
+    stuff = e >> 3
+    e = table[(e & 7) << 16 | w1]
+    stuff += e >> 3
+    e = table[(e & 7) << 16 | w2]
+    stuff += e >> 3
+    e = table[(e & 7) << 16 | w3]
+    stuff += e >> 3
+    c = _CRC15_WORD
+    crc = c[c[c[c[crc << 1 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
+    return fixed + stuff + (_STUFF15[(e & 7) << 15 | crc] >> 3)
 
 
-# _STUFF7 with _STUFF16_SHIFTED's entry layout, for an extended header's first 7 bits
-_STUFF7_SHIFTED: list[int] = [(e & 7) << 16 | (e >> 3) << 24 for e in _STUFF7]
 # every bit of an extended 8-byte frame but the stuff bits: header, data, CRC, trailer
 _EXTENDED8_FIXED = _EXTENDED_HEADER_BITS + 64 + 15 + _CLASSIC_TRAILER
 
@@ -441,33 +439,19 @@ def _plain_extended8(arb_id: int, data: bytes) -> int:
     The 103 bits SOF .. data are 7 + 6 x 16: the header's top 7 bits, two header
     words (see _plain_header), four payload words; then the CRC's own 15 bits.
     """
-    w0: int
-    w1: int
-    w2: int
-    w3: int
-    w0, w1, w2, w3 = _UNPACK_8(data)
     header = (arb_id >> 18 & 0x7FF) << 27 | 0b11 << 25 | (arb_id & 0x3FFFF) << 7 | 8
     h0 = header >> 32
     h1 = header >> 16 & 0xFFFF
     h2 = header & 0xFFFF
-    table = _STUFF16_SHIFTED
-    e = _STUFF7_SHIFTED[_START << 7 | h0]
-    acc = e
-    e = table[e & _STATE_16 | h1]
-    acc += e
-    e = table[e & _STATE_16 | h2]
-    acc += e
-    e = table[e & _STATE_16 | w0]
-    acc += e
-    e = table[e & _STATE_16 | w1]
-    acc += e
-    e = table[e & _STATE_16 | w2]
-    acc += e
-    e = table[e & _STATE_16 | w3]
-    acc += e
+    table = _STUFF16
+    e = _STUFF7[_START << 7 | h0]
+    stuff = e >> 3
+    e = table[(e & 7) << 16 | h1]
+    stuff += e >> 3
+    e = table[(e & 7) << 16 | h2]
+    stuff += e >> 3
     c = _CRC15_WORD
-    crc = c[c[c[c[c[c[c[h0] << 1 ^ h1] << 1 ^ h2] << 1 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
-    return _EXTENDED8_FIXED + (acc >> 24) + (_STUFF15[(e & _STATE_16) >> 1 | crc] >> 3)
+    return _plain8(e & 7, c[c[c[h0] << 1 ^ h1] << 1 ^ h2], _EXTENDED8_FIXED + stuff, data)
 
 
 def _plain_short(state: int, crc: int, fixed: int, data: bytes) -> int:
@@ -499,7 +483,7 @@ def plain_bits_function(arb_id: int, extended: bool, length: int) -> Callable[[b
     state, stuff, crc = _stuff_crc(value, width)
     fixed = width + 8 * length + 15 + stuff + _CLASSIC_TRAILER
     if length == 8:
-        return partial(_plain8, state << 16, crc << 1, fixed)
+        return partial(_plain8, state, crc, fixed)
     return partial(_plain_short, state, crc, fixed)
 
 
@@ -593,6 +577,11 @@ def _bulk_extended8(ids: Sequence[int], payloads: Sequence[bytes]) -> Any:
     stuff += take(tb.count16, steps).sum(axis=0, dtype=np.int32)
     stuff += take(tb.count15, state >> 1 | crc)
     return stuff + _EXTENDED8_FIXED
+
+
+def uses_bulk(frames: int) -> bool:
+    """Would :func:`extended8_bits` count this many frames with numpy?"""
+    return _bulk_allowed and frames >= BULK_MIN
 
 
 def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:

@@ -46,6 +46,7 @@ from canwatch.monitor.busload import (
     frame_bits,
     plain_bits,
     plain_bits_function,
+    uses_bulk,
 )
 from canwatch.monitor.controller import BUS_STATE, MEANING
 from canwatch.monitor.events import (
@@ -164,7 +165,18 @@ def _flush_bits(bus: BusState) -> None:
     kept = bus.bulk_stats
     if kept:
         payloads = bus.bulk_data
-        counts = extended8_bits([s.arbitration_id for s in kept], payloads)
+        if uses_bulk(len(kept)):
+            counts = extended8_bits([s.arbitration_id for s in kept], payloads)
+        else:
+            # frame by frame, each with its id's header counted once (the id's 8-byte
+            # bits_function): half the work of a whole frame's count
+            counts = []
+            append = counts.append
+            for stats, data in zip(kept, payloads, strict=True):
+                if stats.bits_length != 8:
+                    stats.bits_function = plain_bits_function(stats.arbitration_id, True, 8)
+                    stats.bits_length = 8
+                append(stats.bits_function(data))
         total = sum(counts)
         load.nominal_bits += total
         bus.total_bits += total

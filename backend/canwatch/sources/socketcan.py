@@ -144,6 +144,9 @@ _CMSG_TS: Final = socket.CMSG_SPACE(16)  # a timespec's cmsg, padded
 _CONTROL_PAIR: Final = struct.Struct("@QiiqqQiiI4x")
 _CMSG_HEAD: Final = struct.Struct("@Nii")  # cmsg_len, cmsg_level, cmsg_type
 _DATA: Final = struct.Struct("=IBBBB64s")  # a canfd_frame-sized slot
+#: the same slot read for a struct can_frame: its 8 data bytes only
+_DATA8: Final = struct.Struct("=IBBBB8s56x")
+_NEW_FRAME: Final = object.__new__
 
 
 class _IoVec(ctypes.Structure):
@@ -279,15 +282,46 @@ class _BulkReceiver:
         sol, stamp_kind, drops_kind = _SOL_SOCKET, _SO_TIMESTAMPNS, SO_RXQ_OVFL
         fd_length, eff, err, rtr = _FD_LENGTH, CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG
         eff_mask, sff_mask, brs_flag = CAN_EFF_MASK, CAN_SFF_MASK, _BRS
+        new_frame = _NEW_FRAME
+        data = memoryview(self.data)
         for i, ((used, size), (can_id, length, flags, _res, len8, payload), cmsgs) in enumerate(
             zip(
                 self.lengths.iter_unpack(headers),
-                _DATA.iter_unpack(memoryview(self.data)[: got * _CANFD_MTU]),
+                _DATA8.iter_unpack(data[: got * _CANFD_MTU]),
                 controls,
                 strict=True,
             )
         ):
             _l1, level1, kind1, seconds, nanoseconds, _l2, level2, kind2, count = cmsgs
+            if level1 == sol and kind1 == stamp_kind and seconds | nanoseconds:
+                if used == pair_size and level2 == sol and kind2 == drops_kind:
+                    if count > dropped:
+                        dropped = count
+                elif used != _CMSG_TS:
+                    count = None  # another shape: walked below
+            else:
+                count = None
+            if size == _CAN_MTU and length <= 8 and count is not None and not len8:
+                # the usual frame (a struct can_frame, its stamp, no raw DLC): every
+                # field set without the dataclass __init__, as the reading below would
+                frame = new_frame(Frame)
+                frame.timestamp = seconds + nanoseconds * 1e-9
+                frame.bus = bus
+                extended = frame.is_extended = bool(can_id & eff)
+                error = frame.is_error = bool(can_id & err)
+                frame.arbitration_id = can_id & (eff_mask if extended or error else sff_mask)
+                if can_id & rtr:
+                    frame.is_remote = True
+                    frame.data = b""
+                else:
+                    frame.is_remote = False
+                    frame.data = payload if length == 8 else payload[:length]
+                frame.is_fd = frame.bitrate_switch = False
+                frame.dlc = length
+                append(frame)
+                continue
+            if size == _CANFD_MTU:
+                payload = _DATA.unpack_from(data, i * _CANFD_MTU)[5]
             if (
                 level1 == sol
                 and kind1 == stamp_kind
@@ -303,6 +337,7 @@ class _BulkReceiver:
                 timestamp, count = _walk_control(bytes(control[start : start + used]))
             if not timestamp:  # no kernel stamp (never on a CAN socket): the time it was read
                 timestamp = time.time()
+            assert count is not None
             if count > dropped:
                 dropped = count
             length = fd_length[length] if length <= 64 else 64
