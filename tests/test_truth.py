@@ -9,6 +9,9 @@ the replay's visible state, and REST friendliness (ISO 8601 times, hex ids).
 from __future__ import annotations
 
 import json
+import math
+import random
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -144,6 +147,23 @@ def test_times_as_iso_and_ids_as_hex() -> None:
     assert iso_utc(1739380000.25) == "2025-02-12T17:06:40.250Z"
     assert iso_utc(12.5) is None and iso_utc(None) is None  # not epoch time: no date
     assert hex_id(0x0205B841) == "0x0205B841" and hex_id(0x123, extended=False) == "0x123"
+
+
+def test_iso_times_are_exactly_datetimes_text() -> None:
+    """iso_utc formats each second once; the text must stay datetime's to the last digit,
+    across rounding to the next second and back and forth between seconds."""
+
+    def reference(t: float) -> str:
+        text = datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds")
+        return text.replace("+00:00", "Z")
+
+    rng = random.Random(3)
+    times = [rng.uniform(1.1e9, 3.9e9) for _ in range(20_000)]
+    base = 1739380000
+    times += [base + k / 1e6 - 5e-7 for k in range(-2000, 2000)]  # half-microsecond edges
+    times += [base + 0.9999995, base + 0.9999994, base - 1e-7, math.nextafter(base, 0)]
+    times += [base + 0.5, base - 0.5, base + 0.5, base + 3601.25]  # seconds revisited
+    assert [iso_utc(t) for t in times] == [reference(t) for t in times]
 
 
 def robot_log(path: Path) -> None:

@@ -91,9 +91,10 @@ def api_dict(
 
 def device_dict(monitor: Monitor, device: DeviceState, live: bool = False) -> dict[str, Any]:
     spec = monitor.spec
-    ref = monitor.device_ref(device)
-    model = monitor.device_model(device)
-    layout = monitor.device_layout(device)
+    ref = monitor.device_ref(device)  # brings the identity up to date (identity.py):
+    model = device.model  # so these are monitor.device_model / device_layout, without
+    layout = device.layout or model  # recomputing it twice more
+
     host_frames = sum(
         s.frames if s.direction in HOST else s.remote_frames for s in device.apis.values()
     )

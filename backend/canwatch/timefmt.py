@@ -7,6 +7,7 @@ Such a time is not a date, so it has no ISO form (null), rather than a 1970 date
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime
 from typing import Final
 
@@ -15,11 +16,29 @@ EPOCH_MIN: Final = 1e9
 EPOCH_MAX: Final = 4e9
 
 
+_second: list[tuple[int, str]] = [(-1, "")]  # the last whole second formatted
+
+
 def iso_utc(t: float | None) -> str | None:
-    """``1739380000.25`` -> ``"2025-02-12T17:06:40.250Z"``; None when ``t`` is not epoch time."""
+    """``1739380000.25`` -> ``"2025-02-12T17:06:40.250Z"``; None when ``t`` is not epoch time.
+
+    The same text as ``datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds")``
+    (microseconds rounded half-even as datetime rounds them, then cut to milliseconds),
+    with the date and time of the second formatted once: the live server writes a few
+    hundred of these a second, most in the same second."""
     if t is None or not EPOCH_MIN < t < EPOCH_MAX:
         return None
-    return datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    fraction, whole = math.modf(t)
+    second = int(whole)
+    micro = round(fraction * 1e6)
+    if micro >= 1_000_000:
+        second += 1
+        micro -= 1_000_000
+    last, text = _second[0]
+    if second != last:
+        text = datetime.fromtimestamp(second, UTC).strftime("%Y-%m-%dT%H:%M:%S")
+        _second[0] = (second, text)
+    return f"{text}.{micro // 1000:03d}Z"
 
 
 def hex_id(arbitration_id: int, extended: bool = True) -> str:

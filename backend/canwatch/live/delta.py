@@ -65,7 +65,12 @@ def _same(a: object, b: object) -> bool:
 
 def map_patch(previous: dict[str, Any], current: dict[str, Any]) -> dict[str, Any]:
     """Names whose value changed or is new, with the value; names gone, with None."""
-    out = {k: v for k, v in current.items() if k not in previous or not _same(previous[k], v)}
+    # _same inline: one call fewer per name (a few hundred names a tick)
+    out = {
+        k: v
+        for k, v in current.items()
+        if k not in previous or type(old := previous[k]) is not type(v) or old != v
+    }
     for gone in previous.keys() - current.keys():
         out[gone] = None
     return out
@@ -79,8 +84,8 @@ def api_patch(previous: dict[str, Any], current: dict[str, Any]) -> dict[str, An
             changed = map_patch(previous.get(name) or {}, value)
             if changed:
                 out[name] = changed
-        elif name not in previous or not _same(previous[name], value):
-            out[name] = value
+        elif name not in previous or type(old := previous[name]) is not type(value) or old != value:
+            out[name] = value  # (_same inline)
     return out if len(out) > 1 else None
 
 

@@ -56,9 +56,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import json
 import logging
+import os
 import re
+import shutil
 import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -318,6 +321,14 @@ async def run_command(
 
     Raises TimeoutError, FileNotFoundError (no such program) or IpLinkParseError.
     """
+    program = argv[0]
+    if os.sep not in program:
+        # found on PATH here, once: uvloop's spawn tries each PATH entry in a process
+        # of its own (10 forks a second for `ip` on a usual PATH; BENCHMARKS.md, footprint)
+        found = shutil.which(program)
+        if found is None:
+            raise FileNotFoundError(errno.ENOENT, "not found on PATH", program)
+        argv = [found, *argv[1:]]
     proc = await asyncio.create_subprocess_exec(
         *argv,
         stdin=asyncio.subprocess.DEVNULL,
