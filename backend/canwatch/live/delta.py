@@ -345,24 +345,20 @@ class DeltaBuilder:
         for name, match in monitor.matches.items():
             if match.latest is None:
                 continue
-            live = match.to_live_dict(
-                monitor.spec, self.state.bus_now(name), self.state.wall_clock(name)
-            )
-            if live is None:
-                continue
-            live["match_min_voltage"] = monitor.match_log.current_min_voltage
+            now_log, wall = self.state.bus_now(name), self.state.wall_clock(name)
+            heartbeat_ok, clock_synced = match.live_state(now_log, wall)
+            min_voltage = monitor.match_log.current_min_voltage
             # what a pit crew must see at once: the heartbeat's content, ok <-> lost, and
-            # a new battery low this match
-            signature = (
-                match.latest,
-                live["heartbeat_ok"],
-                live["clock_synced"],
-                live["match_min_voltage"],
-            )
+            # a new battery low this match (the dict is built only when it goes out)
+            signature = (match.latest, heartbeat_ok, clock_synced, min_voltage)
             last = sent.get(name)
             changed = last is None or last[0] != signature
             due = match.dirty and (last is None or now - last[1] >= COUNTER_INTERVAL)
             if changed or due:
+                live = match.to_live_dict(monitor.spec, now_log, wall)
+                if live is None:
+                    continue
+                live["match_min_voltage"] = min_voltage
                 out.append(live)
                 match.dirty = False
                 sent[name] = (signature, now)

@@ -241,6 +241,18 @@ class BusMatch:
     def sample(self, t: float, hb: Heartbeat) -> dict[str, Any]:
         return sample_dict(t, self.bus, hb, self.clock_synced(t, hb))
 
+    def live_state(self, now: float, wall_now: float | None = None) -> tuple[bool, bool]:
+        """(``heartbeat_ok``, ``clock_synced``) exactly as :meth:`to_live_dict` shows
+        them, without building it (the live tick asks ten times a second)."""
+        hb = self.latest
+        if hb is None:
+            return False, False
+        synced = self.clock_synced(self.latest_t, hb)
+        if synced and wall_now is not None:
+            epoch = heartbeat_epoch(hb, wall_now)
+            synced = epoch is not None and abs(epoch - wall_now) <= CLOCK_DAY
+        return max(0.0, now - self.latest_t) <= self.timeout and not self.lost, synced
+
     def to_live_dict(
         self, spec: SpecTables, now: float, wall_now: float | None = None
     ) -> dict[str, Any] | None:
@@ -255,13 +267,8 @@ class BusMatch:
             return None
         out = self.sample(self.latest_t, self.latest)
         out["t_utc"] = iso_utc(self.latest_t)
-        if wall_now is not None:
-            epoch = heartbeat_epoch(self.latest, wall_now)
-            if epoch is None or abs(epoch - wall_now) > CLOCK_DAY:
-                out["clock_synced"] = False
-        age = max(0.0, now - self.latest_t)
-        out["age_ms"] = round(age * 1000.0, 1)
-        out["heartbeat_ok"] = age <= self.timeout and not self.lost
+        out["heartbeat_ok"], out["clock_synced"] = self.live_state(now, wall_now)
+        out["age_ms"] = round(max(0.0, now - self.latest_t) * 1000.0, 1)
         if self.layout_name is None:
             out["tournament_name"] = spec.tournament_name(self.latest.tournament_type)
         else:  # the 2027 packet's tournament type is not decoded (heartbeat.json says why)
