@@ -304,3 +304,60 @@ def test_control_data_of_any_shape_is_walked() -> None:
     drops = drops.ljust(socket.CMSG_SPACE(4), b"\0")
     assert _walk_control(drops + stamp) == (pytest.approx(1_773_502_200.25), 7)
     assert _walk_control(b"") == (0.0, -1)
+
+
+async def test_a_timed_wake_up_reads_every_bus_and_loses_nothing() -> None:
+    """When one bus's reader wakes on its timer it empties the other buses' sockets too
+    (one wake-up between two ticks instead of one per bus): those frames come out once,
+    in order, in that bus's next batch or the ticker's take, and its own wake-up is put
+    off by a whole sleep."""
+    pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in range(2)]
+    for sender, receiver in pairs:
+        receiver.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        sender.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+    fast = SocketcanReader(pairs[0][1], "can_s0")
+    slow = SocketcanReader(pairs[1][1], "can_s1")
+    got: dict[str, list[int]] = {"can_s0": [], "can_s1": []}
+
+    async def run(reader: SocketcanReader) -> None:
+        async for batch in reader.batches():
+            got[reader.bus].extend(f.arbitration_id & 0xFFFF for f in batch)
+
+    def send(index: int, first: int, count: int) -> None:
+        for n in range(first, first + count):
+            pairs[index][0].send(can_frame(0x02050000 | EFF | n, bytes(8)))
+
+    async def until(done: Any) -> None:
+        deadline = time.monotonic() + 10
+        while not done():
+            assert time.monotonic() < deadline, got
+            await asyncio.sleep(0.005)
+
+    tasks = [asyncio.create_task(run(r)) for r in (fast, slow)]
+    try:
+        await asyncio.sleep(0.01)  # both wait for their sockets
+        send(0, 0, 1)
+        send(1, 0, 1)
+        await until(lambda: len(got["can_s0"]) == len(got["can_s1"]) == 1)
+        assert fast._timer is not None and slow._timer is not None  # asleep on timers
+        slow._delay = 30.0  # the quiet bus: its own wake-up is far away
+        slow._put_off()
+        send(1, 1, 7)
+        send(0, 1, 3)
+        fast._delay = 0.02  # the busy bus wakes first
+        fast._put_off()
+        await until(lambda: len(got["can_s0"]) == 4)
+        # the busy reader's timed wake-up read can_s1's socket too: kept, not yet sent
+        assert got["can_s1"] == [0] and len(slow._carry) == 7
+        assert slow._timer is not None  # put off, still asleep
+        send(1, 8, 2)
+        taken = [f.arbitration_id & 0xFFFF for f in slow.take()]  # the ticker's take
+        assert taken == list(range(1, 10)) and slow._carry == []
+        assert got["can_s1"] + taken == list(range(10))  # each frame once, in order
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        for sender, receiver in pairs:
+            sender.close()
+            receiver.close()

@@ -20,6 +20,10 @@ only the reading is ours:
   sees every frame up to its time) and puts the reader's wake-up off by a whole sleep:
   the reader then wakes on its own only when the ticker is late or the bus is busy
   (about 100 frames between two ticks); on a quiet bus never (BENCHMARKS.md, footprint);
+- a reader that wakes on its timer empties the other buses' sockets too
+  (:meth:`SocketcanReader.prefetch`: their frames wait for their next batch or the
+  ticker's take, their own wake-ups are put off), so the buses share one wake-up
+  between two ticks: each wake-up costs a cold core beside a robot program;
 - frames are read exactly as python-can's ``dissect_can_frame`` reads them (a test holds
   the two equal), so DLC, CAN FD lengths and flags mean what they meant through
   ``can.Message``;
@@ -385,7 +389,9 @@ class SocketcanReader:
         #: frames taken by either the reader or the ticker (the rate the sleep is set by)
         self.frames_read = 0
         self._delay = COALESCE_MAX_S
-        self._wake: asyncio.Future[None] | None = None
+        self._wake: asyncio.Future[bool] | None = None
+        #: frames read when another bus's reader woke (prefetch), for the next batch
+        self._carry: list[Frame] = []
         self._timer: asyncio.TimerHandle | None = None
         sock.setblocking(False)
         self._bulk: _BulkReceiver | None = (
@@ -449,13 +455,39 @@ class SocketcanReader:
         """Every frame queued now, taken by the live ticker before it judges (so it sees
         every frame up to its time); the reader's own wake-up is then put off by a whole
         sleep, so it only wakes when the ticker is late or the bus is busy."""
-        batch = self.drain()
+        carry = self._carry
+        batch = self.drain()  # raises before the carried frames are let go
+        if carry:
+            self._carry = []
+            batch = carry + batch
+        self._put_off()
+        return batch
+
+    def _put_off(self) -> None:
+        """The socket was just emptied: the reader's timer starts a whole sleep again."""
         timer = self._timer
         wake = self._wake
         if timer is not None and wake is not None and not wake.done():
             timer.cancel()
-            self._timer = wake.get_loop().call_later(self._delay, _ready, wake)
-        return batch
+            self._timer = wake.get_loop().call_later(self._delay, _timed_out, wake)
+
+    def prefetch(self) -> None:
+        """Another bus's reader woke on its timer: empty this socket now too, keeping
+        the frames for this reader's next batch or the ticker's take, and put this
+        reader's own wake-up off. On a controller every wake-up costs a cold core
+        (a few hundred microseconds beside a robot program; BENCHMARKS.md, footprint):
+        the buses then share one wake-up between two ticks instead of one each. Only a
+        reader asleep on its timer is emptied (one waiting for its socket has nothing)."""
+        if self._timer is None or self._wake is None or self._wake.done():
+            return
+        try:
+            batch = self.drain()
+        except OSError:
+            self.wake()  # the reader raises it itself
+            return
+        if batch:
+            self._carry.extend(batch)
+        self._put_off()
 
     def wake(self) -> None:
         """Wake the reader now (the ticker's drain failed: the reader raises it itself)."""
@@ -463,41 +495,76 @@ class SocketcanReader:
             _ready(self._wake)
 
     async def batches(self) -> AsyncIterator[Sequence[Frame]]:
-        """Batches until the socket fails (the error is raised)."""
+        """Batches until the socket fails (the error is raised, after any frames kept)."""
         loop = asyncio.get_running_loop()
         fd = self.sock.fileno()
         last = loop.time()
         counted = self.frames_read
-        while True:
-            batch = self.drain()
-            now = loop.time()
-            if batch:
-                self.batches_read += 1
-                yield batch
-                if len(batch) >= MAX_BATCH:
-                    last, counted = now, self.frames_read
-                    continue  # more is waiting: take it now
-                # the rate counts the frames the ticker took meanwhile too
-                rate = (self.frames_read - counted) / max(now - last, 1e-3)
-                last, counted = now, self.frames_read
-                self._delay = min(COALESCE_MAX_S, max(COALESCE_MIN_S, TARGET_BATCH / rate))
-                wake = self._wake = loop.create_future()
-                self._timer = loop.call_later(self._delay, _ready, wake)
+        group = _SLEEPERS.setdefault(loop, set())
+        group.add(self)
+        timed_out = False
+        try:
+            while True:
+                carry = self._carry
                 try:
-                    await wake
+                    batch = self.drain()
+                except OSError:
+                    if carry:
+                        self._carry = []
+                        yield carry
+                    raise
+                if carry:
+                    self._carry = []
+                    batch = carry + batch
+                if timed_out:
+                    # this wake-up is paid for: the other buses' sockets are read too
+                    for other in group:
+                        if other is not self:
+                            other.prefetch()
+                    timed_out = False
+                now = loop.time()
+                if batch:
+                    self.batches_read += 1
+                    yield batch
+                    if len(batch) >= MAX_BATCH:
+                        last, counted = now, self.frames_read
+                        continue  # more is waiting: take it now
+                    # the rate counts the frames the ticker took meanwhile too
+                    rate = (self.frames_read - counted) / max(now - last, 1e-3)
+                    last, counted = now, self.frames_read
+                    self._delay = min(COALESCE_MAX_S, max(COALESCE_MIN_S, TARGET_BATCH / rate))
+                    wake = self._wake = loop.create_future()
+                    self._timer = loop.call_later(self._delay, _timed_out, wake)
+                    try:
+                        timed_out = await wake
+                    finally:
+                        self._timer.cancel()
+                        self._timer = self._wake = None
+                    continue
+                readable = loop.create_future()
+                loop.add_reader(fd, _ready, readable)
+                try:
+                    await readable
                 finally:
-                    self._timer.cancel()
-                    self._timer = self._wake = None
-                continue
-            readable = loop.create_future()
-            loop.add_reader(fd, _ready, readable)
-            try:
-                await readable
-            finally:
-                loop.remove_reader(fd)
-            last, counted = loop.time(), self.frames_read
+                    loop.remove_reader(fd)
+                last, counted = loop.time(), self.frames_read
+        finally:
+            group.discard(self)
+            if not group:
+                _SLEEPERS.pop(loop, None)
 
 
-def _ready(future: asyncio.Future[None]) -> None:
+#: the SocketCAN readers reading on each event loop (the ones a timed wake-up empties too)
+_SLEEPERS: dict[asyncio.AbstractEventLoop, set[SocketcanReader]] = {}
+
+
+def _timed_out(future: asyncio.Future[bool]) -> None:
+    """The reader's timer: it woke because its sleep ran out (True)."""
+    if not future.done():
+        future.set_result(True)
+
+
+def _ready(future: asyncio.Future[Any]) -> None:
+    """Woken before its time (a readable socket, the ticker's take, a failure): None."""
     if not future.done():
         future.set_result(None)
