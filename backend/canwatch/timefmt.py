@@ -16,7 +16,8 @@ EPOCH_MIN: Final = 1e9
 EPOCH_MAX: Final = 4e9
 
 
-_second: list[tuple[int, str]] = [(-1, "")]  # the last whole second formatted
+#: whole seconds formatted (a device's first seen, its last seen, ...), a few at a time
+_seconds: dict[int, str] = {}
 
 
 def iso_utc(t: float | None) -> str | None:
@@ -24,7 +25,7 @@ def iso_utc(t: float | None) -> str | None:
 
     The same text as ``datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds")``
     (microseconds rounded half-even as datetime rounds them, then cut to milliseconds),
-    with the date and time of the second formatted once: the live server writes a few
+    with the date and time of each second formatted once: the live server writes a few
     hundred of these a second, most in the same second."""
     if t is None or not EPOCH_MIN < t < EPOCH_MAX:
         return None
@@ -34,10 +35,11 @@ def iso_utc(t: float | None) -> str | None:
     if micro >= 1_000_000:
         second += 1
         micro -= 1_000_000
-    last, text = _second[0]
-    if second != last:
-        text = datetime.fromtimestamp(second, UTC).strftime("%Y-%m-%dT%H:%M:%S")
-        _second[0] = (second, text)
+    text = _seconds.get(second)
+    if text is None:
+        if len(_seconds) >= 256:
+            _seconds.clear()
+        text = _seconds[second] = datetime.fromtimestamp(second, UTC).strftime("%Y-%m-%dT%H:%M:%S")
     return f"{text}.{micro // 1000:03d}Z"
 
 

@@ -60,6 +60,10 @@ def _spec_kinds(spec: FrameSpec) -> dict[str, SignalKind]:
     return kinds
 
 
+#: decoders remembered at most (a bus of random ids asks for many)
+LOOKUP_MEMO = 4096
+
+
 class Decoders:
     """DBC messages over frame specs (see the module docstring)."""
 
@@ -67,11 +71,26 @@ class Decoders:
         self.specs = specs
         self.dbc = dbc if dbc is not None and len(dbc) else None
         self._spec_decoders: dict[int, FrameDecoder] = {}
+        # (id, extended, model) -> decoder: the layers are fixed once built, and the live
+        # server asks for each api's decoder once a second
+        self._found: dict[tuple[int, bool, str | None], FrameDecoder | None] = {}
 
     def lookup(
         self, arbitration_id: int, extended: bool = True, model: str | None = None
     ) -> FrameDecoder | None:
         """The decoder of a frame; None when no layer knows it (or it has no signals)."""
+        key = (arbitration_id, extended, model)
+        memo = self._found
+        if key in memo:
+            return memo[key]
+        if len(memo) >= LOOKUP_MEMO:
+            memo.clear()
+        found = memo[key] = self._lookup(arbitration_id, extended, model)
+        return found
+
+    def _lookup(
+        self, arbitration_id: int, extended: bool, model: str | None
+    ) -> FrameDecoder | None:
         dbc = self.dbc
         if dbc is not None:
             entry = dbc.entry_for(arbitration_id, extended)

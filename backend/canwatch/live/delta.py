@@ -112,7 +112,7 @@ def device_patch(previous: dict[str, Any], current: dict[str, Any]) -> dict[str,
                     apis.append(changed)
             if apis:
                 out["apis"] = apis
-        elif name not in previous or not _same(previous[name], value):
+        elif name not in previous or type(old := previous[name]) is not type(value) or old != value:
             out[name] = value
     return out if len(out) > 1 else None
 
