@@ -237,7 +237,9 @@ def print_slices(path: Path, elapsed: float) -> None:
         spent = last[key][0] - first[key][0]
         calls = last[key][1] - first[key][1]
         per = f", {spent / calls * 1e6:7.1f} us per call" if calls else ""
-        print(f"    {key:<36} {spent / elapsed * 100:5.2f} % of one core, {calls / elapsed:7.1f} calls/s{per}")
+        print(
+            f"    {key:<36} {spent / elapsed * 100:5.2f} % of one core, {calls / elapsed:7.1f} calls/s{per}"
+        )
 
 
 def proc_mem_mb(pid: int) -> tuple[float, float]:

@@ -231,9 +231,7 @@ class LiveRuntime:
         waiting = pending[:]
         pending.clear()
         self._pending_frames = 0
-        self._process(
-            waiting[0][1] if len(waiting) == 1 else [f for _, b, _ in waiting for f in b]
-        )
+        self._process(waiting[0][1] if len(waiting) == 1 else [f for _, b, _ in waiting for f in b])
         clock = self._live_clock
         bus_source = self._bus_source
         for source, batch, arrived in waiting:
