@@ -361,3 +361,60 @@ async def test_a_timed_wake_up_reads_every_bus_and_loses_nothing() -> None:
         for sender, receiver in pairs:
             sender.close()
             receiver.close()
+
+
+async def test_live_batches_wait_for_the_tick_and_none_is_lost(
+    socketcan_on_unix: Path, tmp_path: Path
+) -> None:
+    """A live source's batches are processed at the next tick, all of them as one batch
+    with the frames the tick takes itself, in the order they came; at stop every frame
+    still waiting goes into the monitor and the recording."""
+    source = LiveBusSource(parse_bus_spec("socketcan:can_s0"))
+    runtime = LiveRuntime(Settings(bus_health=False, record_dir=tmp_path / "rec"), [source])
+    sender = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    path = str(socketcan_on_unix / "can_s0.sock")
+    feeds: list[int] = []
+    feed = runtime.pipeline.feed
+
+    def counted(batch: Any) -> None:
+        feeds.append(len(batch))
+        feed(batch)
+
+    runtime.pipeline.feed = counted  # type: ignore[method-assign]
+    monitor = runtime.monitor
+
+    async def until_read(n: int) -> None:
+        deadline = time.monotonic() + 10
+        while source.stats.frames < n:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.005)
+
+    try:
+        await runtime.start()
+        ticker = runtime._ticker
+        assert ticker is not None
+        ticker.cancel()  # every tick by hand from here (the runtime still has a ticker)
+        await asyncio.gather(ticker, return_exceptions=True)
+        deadline = time.monotonic() + 10
+        while source.status is not SourceStatus.ACTIVE:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.01)
+        runtime.recording.start()
+        for n in range(4):
+            sender.sendto(can_frame(0x02051800 | EFF, bytes([n] * 8)), path)
+        await until_read(4)  # the reader's batch: waiting for the tick
+        assert monitor.frames == 0 and feeds == []
+        sender.sendto(can_frame(0x02051800 | EFF, bytes([4] * 8)), path)
+        runtime.tick()
+        assert feeds == [5] and monitor.frames == 5  # one batch: waiting + taken
+        for n in range(5, 9):
+            sender.sendto(can_frame(0x02051800 | EFF, bytes([n] * 8)), path)
+        await until_read(9)
+        assert monitor.frames == 5  # waiting again
+    finally:
+        sender.close()
+        await runtime.stop()  # the frames still waiting: processed and recorded
+    assert monitor.frames == 9 and sum(feeds) == 9
+    assert [f.data[0] for f in runtime.ring] == list(range(9))
+    recorded = [p for p in (tmp_path / "rec").rglob("*") if p.is_file()]
+    assert len(recorded) == 1 and len(recorded[0].read_text().splitlines()) == 9

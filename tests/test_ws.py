@@ -155,12 +155,22 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot:
             assert first["type"] == "snapshot"
             reducer.apply(first)
             ticks_at_snapshot = runtime.tick_count
-            done_at: float | None = None
-            # counters-only updates: within 1 s, or 2 s after an off-slot status change
-            while done_at is None or time.monotonic() - done_at < 2.2:
+            tick_at_done: int | None = None
+            # counters-only updates go out within a second of ticks, or two after an
+            # off-slot status change: counted in the server's ticks, not in wall time (a
+            # busy machine runs fewer ticks in 2 s; CI read a share one patch stale);
+            # then every delta the server has sent is read: none queued, none in flight
+            settle = 2 * settings.delta_hz + 3
+            deadline = time.monotonic() + 60
+            while True:
+                assert time.monotonic() < deadline, (runtime.tick_count, tick_at_done)
                 reducer.apply(await receive(ws))
-                if done_at is None and runtime.sources_done:
-                    done_at = time.monotonic()
+                if tick_at_done is None and runtime.sources_done:
+                    tick_at_done = runtime.tick_count
+                if tick_at_done is not None and runtime.tick_count - tick_at_done >= settle:
+                    (client,) = runtime.clients
+                    if client.queue.empty() and reducer.seq == client.seq:  # type: ignore[attr-defined]
+                        break
             ticks = runtime.tick_count - ticks_at_snapshot
             ticks_most = runtime.tick_count - ticks_before_snapshot
             async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}") as http:
@@ -181,6 +191,11 @@ async def test_snapshot_and_deltas_rebuild_the_rest_state(tmp_path: Path, robot:
     assert reducer.devices == {d["key"]: d for d in devices}
     assert sum(d["frames"] for d in devices) > 0
     assert reducer.buses == {b["name"]: b for b in buses}
+    for m in match:
+        got_match = reducer.match[m["bus"]]
+        assert got_match == m, {
+            k: (got_match.get(k), v) for k, v in m.items() if got_match.get(k) != v
+        }
     assert reducer.match == {m["bus"]: m for m in match}
     assert reducer.alarms == alarms
     assert reducer.events == {e["seq"]: e for e in events}

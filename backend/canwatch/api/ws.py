@@ -257,7 +257,9 @@ class WsClient:
                 text = item
             self._bytes.spend(len(text))
             try:
-                await asyncio.wait_for(self.websocket.send_text(text), self.send_timeout)
+                # a timeout scope, not wait_for: no task of its own per message
+                async with asyncio.timeout(self.send_timeout):
+                    await self.websocket.send_text(text)
             except TimeoutError:
                 self.stuck = True
                 logger.info("WebSocket client stuck for %.0f s: disconnecting", self.send_timeout)
