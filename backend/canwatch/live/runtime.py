@@ -17,6 +17,10 @@ the monotonic time since that frame arrived: a robot that loses power still rais
 The runtime also answers the REST routes and the WebSocket snapshot from the same
 state (``*_dicts``, :meth:`LiveRuntime.snapshot`); bus health from the OS is
 :mod:`canwatch.live.bus_health`, recordings :class:`canwatch.record.RecordingControl`.
+
+Why one long module: the hot path (sinks, the batches waiting for the tick), the live
+clocks and the tick share one order of events (frames in, clocks moved, judged, sent);
+the REST and snapshot answers read that same state between two ticks.
 """
 
 from __future__ import annotations

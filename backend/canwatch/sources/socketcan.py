@@ -37,6 +37,11 @@ only the reading is ours:
   half the reader's CPU time at the realistic load (BENCHMARKS.md, footprint). Without
   ``recvmmsg`` in the C library (or for a socket-like object) the reader falls back to
   one ``recvmsg`` per frame; a test holds both readings equal.
+
+Why one long module: the frame reading (``parse_frame``, the bulk receiver) and the
+reader's schedule (batches, the ticker's take, the shared timed wake-up) are one
+contract with the kernel's queue: split apart, a change to either could let the queue
+overflow without the other noticing.
 """
 
 from __future__ import annotations
