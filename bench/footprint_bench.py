@@ -510,7 +510,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--threads", action="store_true", help="print each thread's CPU share")
     p.add_argument(
         "--py-spy", nargs=2, metavar=("PY_SPY", "OUT.txt"),
-        help="sample the server with this py-spy over the window (collapsed stacks of running threads)",
+        help="sample the server with this py-spy over the window (collapsed stacks of running "
+        "threads; more py-spy options in $PY_SPY_EXTRA, e.g. --native)",
     )  # fmt: skip
     p.add_argument(
         "--env", action="append", default=[], metavar="KEY=VALUE",

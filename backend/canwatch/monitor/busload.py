@@ -586,7 +586,7 @@ def uses_bulk(frames: int) -> bool:
 
 def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:
     """``[plain_bits(i, True, d) for i, d in zip(ids, payloads)]``, all d 8 bytes long."""
-    if len(ids) < BULK_MIN or not _bulk_allowed:
+    if not uses_bulk(len(ids)):
         return list(map(_plain_extended8, ids, payloads))
     bits: list[int] = _bulk_extended8(ids, payloads).tolist()
     return bits
@@ -594,7 +594,7 @@ def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:
 
 def extended8_total(ids: Sequence[int], payloads: Sequence[bytes]) -> int:
     """``sum(extended8_bits(ids, payloads))``."""
-    if len(ids) < BULK_MIN or not _bulk_allowed:
+    if not uses_bulk(len(ids)):
         return sum(map(_plain_extended8, ids, payloads))
     return int(_bulk_extended8(ids, payloads).sum())
 

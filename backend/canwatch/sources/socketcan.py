@@ -460,12 +460,18 @@ class SocketcanReader:
         """Every frame queued now, taken by the live ticker before it judges (so it sees
         every frame up to its time); the reader's own wake-up is then put off by a whole
         sleep, so it only wakes when the ticker is late or the bus is busy."""
+        batch = self._drain_with_carry()
+        self._put_off()
+        return batch
+
+    def _drain_with_carry(self) -> list[Frame]:
+        """The frames kept by :meth:`prefetch`, then every frame queued now; raises
+        OSError before the kept frames are let go."""
         carry = self._carry
-        batch = self.drain()  # raises before the carried frames are let go
+        batch = self.drain()
         if carry:
             self._carry = []
             batch = carry + batch
-        self._put_off()
         return batch
 
     def _put_off(self) -> None:
@@ -510,17 +516,13 @@ class SocketcanReader:
         timed_out = False
         try:
             while True:
-                carry = self._carry
                 try:
-                    batch = self.drain()
+                    batch = self._drain_with_carry()
                 except OSError:
+                    carry, self._carry = self._carry, []
                     if carry:
-                        self._carry = []
-                        yield carry
+                        yield carry  # frames read before the failure are kept
                     raise
-                if carry:
-                    self._carry = []
-                    batch = carry + batch
                 if timed_out:
                     # this wake-up is paid for: the other buses' sockets are read too
                     for other in group:
