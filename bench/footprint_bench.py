@@ -16,7 +16,7 @@ Bus health runs as configured by default (the real ``ip`` is called once a secon
 bus; here it answers "no such device"), so its fork and exec count too.
 
 Figures per run, over the window (after the warm-up): the server's CPU time (user +
-system, its threads and its reaped children, i.e. the ``ip`` calls, from
+system, its threads and its children, reaped or living, i.e. ``ip``, from
 ``/proc/<pid>/stat``) divided by the window's wall time, in % of one core: CPU time,
 not wall time, so other jobs on a shared machine do not inflate it (they can still
 slow it a little through caches); RSS at the end and its peak (``VmHWM``); frames sent
@@ -213,9 +213,18 @@ class Dashboard(threading.Thread):
 
 
 def proc_cpu_s(pid: int) -> float:
-    """utime + stime + cutime + cstime of ``pid`` (its threads and reaped children)."""
+    """utime + stime + cutime + cstime of ``pid`` (its threads and reaped children),
+    plus the same of its living children: a long-running child (bus health's ``ip
+    -batch``) is reaped only at the end, and its CPU is the server's too."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return sum(int(fields[i]) for i in (11, 12, 13, 14)) / CLK_TCK
+    total = sum(int(fields[i]) for i in (11, 12, 13, 14)) / CLK_TCK
+    for entry in Path("/proc").iterdir():  # children by parent pid: no /proc/*/children here
+        if entry.name.isdigit():
+            with contextlib.suppress(OSError):  # exited meanwhile: in cutime next time
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                if int(stat[1]) == pid:
+                    total += proc_cpu_s(int(entry.name))
+    return total
 
 
 def thread_cpu_s(pid: int) -> dict[str, float]:

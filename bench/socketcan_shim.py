@@ -77,6 +77,11 @@ SLICED = (
     ("canwatch.monitor.heartbeat", "HeartbeatWatch", "frame"),
     ("canwatch.monitor.monitor", "Monitor", "_device_frame"),
     ("canwatch.monitor.monitor", "Monitor", "_windows_closed"),
+    ("canwatch.live.delta", None, "device_dict"),  # as delta.py calls them
+    ("canwatch.live.delta", None, "device_status"),
+    ("canwatch.live.delta", None, "device_patch"),
+    ("canwatch.protocol", "Delta", "model_validate"),
+    ("canwatch.protocol", "Delta", "model_dump_json"),
 )
 
 

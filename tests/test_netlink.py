@@ -307,6 +307,7 @@ async def test_real_ip_on_loopback_is_not_a_can_interface() -> None:
     }
     assert poller.errors["lo"] == "lo is not a CAN interface"
     assert "does not exist" in poller.errors["canwatch_no_such_bus"]
+    await poller.close()
 
 
 def fake_ip_script(tmp_path: Path, body: str) -> str:
@@ -368,3 +369,130 @@ def test_fixtures_are_real_files() -> None:
     names = sorted(p.name for p in FIXTURES.glob("*.json"))
     assert len(names) >= 6
     assert all(os.path.getsize(FIXTURES / n) > 100 for n in names)
+
+
+# ------------------------------------------------- one long-running ``ip -batch -``
+
+#: a fake ``ip`` that logs each start (its argv) and, in batch mode, answers each input
+#: line with ANSWER (the fixture's JSON on one line) unless told to hang; one-shot calls
+#: print the fixture as ``ip`` does
+FAKE_BATCH_IP = """
+import json, os, sys, time
+log, fixture, mode = os.environ["FAKE_IP_LOG"], os.environ["FAKE_IP_FIXTURE"], os.environ["FAKE_IP_MODE"]
+with open(log, "a") as f:
+    f.write(json.dumps({"pid": os.getpid(), "argv": sys.argv[1:]}) + "\\n")
+text = open(fixture).read()
+if "-batch" not in sys.argv:
+    sys.stdout.write(text)
+    sys.exit(0)
+if mode == "no-batch":
+    sys.stderr.write('Option "-batch" is unknown\\n')
+    sys.exit(255)
+for line in sys.stdin:
+    if mode == "hang":
+        time.sleep(60)
+    sys.stdout.write(json.dumps(json.loads(text)) + "\\n")
+    sys.stdout.flush()
+"""
+
+
+def fake_batch_ip(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mode: str) -> tuple[str, Path]:
+    log = tmp_path / "starts.jsonl"
+    monkeypatch.setenv("FAKE_IP_LOG", str(log))
+    monkeypatch.setenv("FAKE_IP_FIXTURE", str(FIXTURES / "can_s1_bus_off.json"))
+    monkeypatch.setenv("FAKE_IP_MODE", mode)
+    return fake_ip_script(tmp_path, FAKE_BATCH_IP), log
+
+
+def starts(log: Path) -> list[dict[str, object]]:
+    return [json.loads(line) for line in log.read_text().splitlines()]
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+async def test_one_batch_child_answers_every_poll(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ip, log = fake_batch_ip(tmp_path, monkeypatch, "answer")
+    poller = BusHealthPoller(["can_s1"], ip=ip)
+    (change,) = await poller.poll_once()
+    assert change.kind == "state_changed" and change.severity == "critical"
+    for _ in range(4):
+        assert await poller.poll_once() == []
+    assert poller.latest["can_s1"].state is CanState.BUS_OFF
+    (child,) = starts(log)  # one process for five polls, not five
+    assert child["argv"] == [
+        "-details", "-statistics", "-json", "-force", "-batch", "-",
+    ]  # fmt: skip
+    await poller.close()
+    assert gone(int(str(child["pid"])))
+
+
+async def test_an_ip_without_batch_mode_falls_back_to_one_call_a_poll(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ip, log = fake_batch_ip(tmp_path, monkeypatch, "no-batch")
+    poller = BusHealthPoller(["can_s1", "can_s2"], ip=ip)
+    for _ in range(5):
+        await poller.poll_once()
+    assert poller.latest["can_s1"].state is CanState.BUS_OFF  # every poll read it
+    assert poller.errors == {"can_s2": "can_s2 is not a CAN interface"}  # its own reason
+    kinds = ["batch" if "-batch" in s["argv"] else "one-shot" for s in starts(log)]  # type: ignore[operator]
+    # three batch children fail, then one-shot calls only; can_s2's own call once
+    assert kinds.count("batch") == 3
+    assert kinds.count("one-shot") == 5 + 1
+
+
+async def test_a_hung_batch_child_is_killed_and_the_poll_still_reads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    ip, log = fake_batch_ip(tmp_path, monkeypatch, "hang")
+    poller = BusHealthPoller(["can_s1"], ip=ip, timeout=0.3)
+    started = time.monotonic()
+    (change,) = await poller.poll_once()
+    assert time.monotonic() - started < 5.0
+    assert change.kind == "state_changed"  # from the one-shot call
+    batch, one_shot = starts(log)
+    assert "-batch" in batch["argv"] and "-batch" not in one_shot["argv"]  # type: ignore[operator]
+    assert gone(int(str(batch["pid"])))  # killed and reaped, not left behind
+
+
+async def test_stopping_the_run_loop_stops_the_batch_child(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import asyncio
+
+    ip, log = fake_batch_ip(tmp_path, monkeypatch, "answer")
+    poller = BusHealthPoller(["can_s1"], ip=ip, interval=0.05)
+    task = asyncio.create_task(poller.run(lambda changes: None))
+    while poller.polls < 3:
+        await asyncio.sleep(0.01)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    (child,) = starts(log)
+    assert gone(int(str(child["pid"])))
+
+
+@pytest.mark.skipif(shutil.which("ip") is None, reason="iproute2 not installed")
+async def test_real_ip_batch_answers_each_command_with_one_flushed_line() -> None:
+    # what the batch child rests on: iproute2 writes each command's JSON as one line
+    # and flushes it while its stdin stays open
+    from canwatch.sources.ip_batch import IpBatch
+
+    batch = IpBatch(
+        ["ip", "-details", "-statistics", "-json", "-force", "-batch", "-"], 5.0, 1 << 20
+    )
+    try:
+        for _ in range(3):
+            links = json.loads(await batch.ask("link show"))
+            assert any(link.get("ifname") == "lo" for link in links)
+        assert (batch.started, batch.answers) == (1, 3)
+    finally:
+        await batch.close()

@@ -296,6 +296,52 @@ def test_the_bulk_reading_equals_one_recvmsg_per_frame(
         bulk.drain()
 
 
+def test_a_can_sockets_control_data_is_read_from_the_bulk_slots() -> None:
+    """The slots as a CAN socket's recvmmsg fills them (AF_UNIX sends no drop count, so
+    the usual pair of cmsgs is written here by hand, as the kernel lays it out: the
+    SO_TIMESTAMPNS cmsg, then SO_RXQ_OVFL's, each padded to CMSG_SPACE): every frame
+    reads as parse_frame reads it from Python's ancillary list."""
+    import ctypes
+
+    from canwatch.sources import socketcan
+
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        bulk = socketcan._BulkReceiver(b.fileno())
+    finally:
+        a.close()
+        b.close()
+    if bulk.pair_size < 0:
+        pytest.skip("not a 64-bit Linux layout")
+    head = struct.Struct("@Nii")
+    ts = struct.pack("@ll", 1_773_502_200, 250_000_000)
+    stamp = head.pack(head.size + len(ts), socket.SOL_SOCKET, SO_TIMESTAMPNS) + ts
+    drops = (head.pack(head.size + 4, socket.SOL_SOCKET, SO_RXQ_OVFL) + struct.pack("@I", 7)).ljust(
+        socket.CMSG_SPACE(4), b"\0"
+    )
+    ancillary = [
+        (socket.SOL_SOCKET, SO_TIMESTAMPNS, ts),
+        (socket.SOL_SOCKET, SO_RXQ_OVFL, struct.pack("@I", 7)),
+    ]
+    cases = [  # (frame, control data, the ancillary list Python's recvmsg would give)
+        (can_frame(0x02051800 | EFF, bytes(range(8))), stamp + drops, ancillary),
+        (can_frame(0x123, b"\x01\x02"), stamp, ancillary[:1]),  # no drop count
+        (canfd_frame(0x0A080001 | EFF, bytes(range(12)), flags=0x01), stamp + drops, ancillary),
+        (can_frame(0x0A080000 | EFF, bytes(range(8)), len8_dlc=12), drops + stamp, ancillary[::-1]),
+    ]  # fmt: skip
+    base = ctypes.addressof(bulk.slots)
+    for i, (raw, control, _) in enumerate(cases):
+        ctypes.memmove(base + i * socketcan._SLOT, control, len(control))
+        ctypes.memmove(base + i * socketcan._SLOT + socketcan._ANCILLARY, raw, len(raw))
+        bulk.headers[i].msg_len = len(raw)
+        bulk.headers[i].msg_hdr.msg_controllen = len(control)
+    batch: list[Frame] = []
+    assert bulk.frames(len(cases), "can_s0", batch.append) == 7
+    for ours, (raw, _, anc) in zip(batch, cases, strict=True):
+        reference, _ = parse_frame(raw, anc, "can_s0")
+        assert fields(ours) == fields(reference) and ours.timestamp == reference.timestamp
+
+
 def test_control_data_of_any_shape_is_walked() -> None:
     ts = struct.pack("@ll", 1_773_502_200, 250_000_000)
     head = struct.Struct("@Nii")

@@ -7,6 +7,7 @@ so this layer only batches and keeps the monitor's clocks moving.
 from __future__ import annotations
 
 import gc
+import operator
 from collections.abc import Iterable, Iterator, Sequence
 from typing import Protocol, runtime_checkable
 
@@ -14,6 +15,7 @@ from canwatch.frame import Frame
 from canwatch.monitor.monitor import Monitor
 
 BATCH = 1024
+_BUS = operator.attrgetter("bus")
 
 
 @runtime_checkable
@@ -38,7 +40,7 @@ class Pipeline:
         else:
             # in order of first appearance: a set's order would change with the
             # process's string hash seed, and with it the order of the events
-            for bus in dict.fromkeys(f.bus for f in batch):
+            for bus in dict.fromkeys(map(_BUS, batch)):
                 monitor.advance(bus)
 
     def feed_all(self, frames: Iterable[Frame]) -> None:

@@ -41,7 +41,10 @@ that one known defect rather than losing the bus.
 Why a subprocess and not a netlink socket of our own: ``ip`` is on every Linux that has
 SocketCAN (SystemCore, a laptop, the Docker image), its JSON is a stable interface, and
 a netlink client would mean a dependency or a few hundred lines of struct packing for
-a once-a-second read. Each call is bounded in time and output.
+a once-a-second read. Each call is bounded in time and output. The every-link read goes
+to one long-running ``ip -batch -`` child (:mod:`canwatch.sources.ip_batch`: the same
+JSON without a process start a second); when it gives no answer the poll makes a
+one-shot call, and after three such failures in a row the poller keeps to those.
 
 Why every link and not ``ip link show type can``: iproute2 6.1 answers that filter with
 empty objects (``[{},{},{}]``); the links are filtered here by ``link_type``. A bus that
@@ -56,17 +59,16 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import errno
 import json
 import logging
-import os
 import re
-import shutil
 import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from enum import StrEnum
 from typing import Any, Final, Literal
+
+from canwatch.sources.ip_batch import IpBatch, resolve_program
 
 __all__ = [
     "BusHealth",
@@ -85,6 +87,9 @@ POLL_INTERVAL_S: Final = 1.0
 COMMAND_TIMEOUT_S: Final = 2.0
 #: One CAN link's JSON is about 1.5 kB; anything near this is not ``ip`` talking.
 MAX_OUTPUT_BYTES: Final = 256 * 1024
+#: batch children that fail in a row (no answer at all) before the poller keeps to
+#: one-shot calls: an ``ip`` without a batch mode, or one that does not flush
+BATCH_FAILURES_TO_GIVE_UP: Final = 3
 
 
 class CanState(StrEnum):
@@ -321,14 +326,7 @@ async def run_command(
 
     Raises TimeoutError, FileNotFoundError (no such program) or IpLinkParseError.
     """
-    program = argv[0]
-    if os.sep not in program:
-        # found on PATH here, once: uvloop's spawn tries each PATH entry in a process
-        # of its own (10 forks a second for `ip` on a usual PATH; BENCHMARKS.md, footprint)
-        found = shutil.which(program)
-        if found is None:
-            raise FileNotFoundError(errno.ENOENT, "not found on PATH", program)
-        argv = [found, *argv[1:]]
+    argv = [resolve_program(argv[0]), *argv[1:]]
     proc = await asyncio.create_subprocess_exec(
         *argv,
         stdin=asyncio.subprocess.DEVNULL,
@@ -514,6 +512,14 @@ class BusHealthPoller:
         self.ip = ip
         self._runner: CommandRunner = runner or run_command
         self._clock = clock
+        # one ``ip -batch -`` child for the every-link read (see ip_batch), only with
+        # the real runner: a test's runner answers one-shot calls
+        self._batch: IpBatch | None = (
+            IpBatch([*self.command()[:-2], "-force", "-batch", "-"], timeout, MAX_OUTPUT_BYTES)
+            if runner is None
+            else None
+        )
+        self._batch_failures = 0
         self.latest: dict[str, BusHealth] = {}
         self.errors: dict[str, str] = {}
         self.polls = 0
@@ -544,19 +550,42 @@ class BusHealthPoller:
         raise OSError(f"{bus} is not a CAN interface")
 
     async def read_all(self) -> dict[str, BusHealth]:
-        """Every CAN link's health from one ``ip`` call (bus name -> reading)."""
-        links = parse_ip_link_json(await self._run_ip(self.command()))
+        """Every CAN link's health from one ``ip`` call (bus name -> reading): the
+        batch child's answer when it gives one, else a one-shot call."""
+        links: list[BusHealth] | None = None
+        batch = self._batch
+        if batch is not None:
+            try:
+                links = parse_ip_link_json(await batch.ask("link show"))
+            except (OSError, IpLinkParseError) as exc:
+                await batch.close()
+                self._batch_failures += 1
+                if self._batch_failures >= BATCH_FAILURES_TO_GIVE_UP:
+                    self._batch = None
+                    logger.info("bus health: %s; one ip call a poll from now on", exc)
+                else:
+                    logger.debug("bus health: %s; one ip call for this poll", exc)
+            else:
+                self._batch_failures = 0
+        if links is None:
+            links = parse_ip_link_json(await self._run_ip(self.command()))
         return {health.bus: health for health in links}
 
+    async def close(self) -> None:
+        """Stop the batch child, if one runs (the poller can poll again after)."""
+        if self._batch is not None:
+            await self._batch.close()
+
     async def _read_buses(self) -> list[BusHealth | BaseException]:
-        # One ``ip`` for all the buses when there are several (each call costs about
-        # 3 ms of CPU: BENCHMARKS.md, footprint). A bus that call does not show is read
+        # One ``ip`` for all the buses when there are several or the batch child
+        # answers (each one-shot call costs about 3 ms of CPU: BENCHMARKS.md,
+        # footprint). A bus that call does not show is read
         # on its own the first time, so its reason (``Device "can_s4" does not exist.``,
         # a timeout) is its own; while the one call goes on not showing it, that reason
         # stands without asking again. When the one call fails, every bus is read on its
         # own as before: one bus never hides the others.
         found: dict[str, BusHealth] | None = None
-        if len(self.buses) > 1:
+        if len(self.buses) > 1 or self._batch is not None:
             try:
                 found = await self.read_all()
             except (OSError, IpLinkParseError) as exc:
@@ -635,18 +664,21 @@ class BusHealthPoller:
         the poll's time after every poll: counters such as TEC move without a change.
         """
         next_poll = time.monotonic()
-        while True:
-            changes = await self.poll_once()
-            if changes:
-                on_changes(changes)
-            if on_poll is not None and self.last_poll_t is not None:
-                on_poll(self.last_poll_t)
-            next_poll += self.interval
-            delay = next_poll - time.monotonic()
-            if delay < 0:  # a slow poll: skip the missed slots rather than burst
-                next_poll = time.monotonic()
-                delay = 0.0
-            await asyncio.sleep(delay)
+        try:
+            while True:
+                changes = await self.poll_once()
+                if changes:
+                    on_changes(changes)
+                if on_poll is not None and self.last_poll_t is not None:
+                    on_poll(self.last_poll_t)
+                next_poll += self.interval
+                delay = next_poll - time.monotonic()
+                if delay < 0:  # a slow poll: skip the missed slots rather than burst
+                    next_poll = time.monotonic()
+                    delay = 0.0
+                await asyncio.sleep(delay)
+        finally:
+            await self.close()
 
     def snapshot(self) -> list[dict[str, Any]]:
         """Latest health per bus for the API (``error`` set when the last poll failed)."""

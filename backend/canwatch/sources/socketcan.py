@@ -153,8 +153,11 @@ _CMSG_TS: Final = socket.CMSG_SPACE(16)  # a timespec's cmsg, padded
 _CONTROL_PAIR: Final = struct.Struct("@QiiqqQiiI4x")
 _CMSG_HEAD: Final = struct.Struct("@Nii")  # cmsg_len, cmsg_level, cmsg_type
 _DATA: Final = struct.Struct("=IBBBB64s")  # a canfd_frame-sized slot
-#: the same slot read for a struct can_frame: its 8 data bytes only
-_DATA8: Final = struct.Struct("=IBBBB8s56x")
+#: one frame's slot in the receive buffer: its control data, then its frame (8-aligned)
+_SLOT: Final = -(-(_ANCILLARY + _CANFD_MTU) // 8) * 8
+#: a slot on a 64-bit Linux read at once, for a struct can_frame: the usual control data
+#: (see _CONTROL_PAIR), then can_id, len, flags, res0, len8_dlc and 8 data bytes
+_SLOT_PAIR: Final = struct.Struct("@QiiqqQiiI4xIBBBB8s56x")
 _NEW_FRAME: Final = object.__new__
 
 
@@ -224,31 +227,32 @@ def _walk_control(control: bytes) -> tuple[float, int]:
 
 
 class _BulkReceiver:
-    """recvmmsg into buffers allocated once: BULK_FRAMES slots of a canfd_frame each,
-    with room for the two cmsgs of each frame."""
+    """recvmmsg into a buffer allocated once: BULK_FRAMES slots, each with room for the
+    two cmsgs of a frame followed by a canfd_frame, so that one struct reads a whole
+    usual frame (one tuple a frame instead of two, and no zip of three streams)."""
 
     def __init__(self, fd: int) -> None:
         self.fd = fd
         n = BULK_FRAMES
-        self.data = ctypes.create_string_buffer(n * _CANFD_MTU)
-        self.control = ctypes.create_string_buffer(n * _ANCILLARY)
+        self.slots = ctypes.create_string_buffer(n * _SLOT)
         self.iovecs = (_IoVec * n)()
         self.headers = (_MMsgHdr * n)()
-        data_at = ctypes.addressof(self.data)
-        control_at = ctypes.addressof(self.control)
+        slots_at = ctypes.addressof(self.slots)
         for i in range(n):
-            self.iovecs[i].iov_base = data_at + i * _CANFD_MTU
+            self.iovecs[i].iov_base = slots_at + i * _SLOT + _ANCILLARY
             self.iovecs[i].iov_len = _CANFD_MTU
             hdr = self.headers[i].msg_hdr
             hdr.msg_iov = ctypes.pointer(self.iovecs[i])
             hdr.msg_iovlen = 1
-            hdr.msg_control = control_at + i * _ANCILLARY
+            hdr.msg_control = slots_at + i * _SLOT
             hdr.msg_controllen = _ANCILLARY
-        # the kernel rewrites msg_controllen, msg_flags and msg_len: reset from this copy
+        # the kernel rewrites msg_controllen, msg_flags and msg_len of each header it
+        # fills: those (the previous call's) are reset from this copy before a call
         self.template = ctypes.string_at(
             ctypes.addressof(self.headers), ctypes.sizeof(self.headers)
         )
-        stride = ctypes.sizeof(_MMsgHdr)
+        stride = self.stride = ctypes.sizeof(_MMsgHdr)
+        self.filled = n  # headers the previous call may have rewritten
         controllen_at = _MMsgHdr.msg_hdr.offset + _MsgHdr.msg_controllen.offset
         len_at = _MMsgHdr.msg_len.offset
         size_format = {4: "I", 8: "Q"}[ctypes.sizeof(ctypes.c_size_t)]
@@ -262,14 +266,16 @@ class _BulkReceiver:
             if _CONTROL_PAIR.size == _ANCILLARY
             and _CMSG_TS == 32
             and ctypes.sizeof(ctypes.c_size_t) == 8
+            and _SLOT_PAIR.size == _SLOT
             else -1
         )
 
     def receive(self, most: int) -> int:
         """Frames received into the buffers, at most ``most`` (0: none queued); raises
         OSError."""
-        ctypes.memmove(self.headers, self.template, len(self.template))
+        ctypes.memmove(self.headers, self.template, self.filled * self.stride)
         got = int(_RECVMMSG(self.fd, self.headers, min(most, BULK_FRAMES), _MSG_DONTWAIT, None))
+        self.filled = got if got > 0 else 1  # a failed call: its first header, to be safe
         if got < 0:
             code = ctypes.get_errno()
             if code in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR):
@@ -281,27 +287,24 @@ class _BulkReceiver:
         """Append the ``got`` received frames to a batch; returns the highest drop count
         (-1: none). Raises ConnectionError for a datagram that is no CAN frame."""
         dropped = -1
-        headers = memoryview(self.headers).cast("B")[: got * ctypes.sizeof(_MMsgHdr)]
-        control = memoryview(self.control)
+        headers = memoryview(self.headers).cast("B")[: got * self.stride]
+        slots = memoryview(self.slots)
         pair_size = self.pair_size
         if pair_size > 0:
-            controls: Any = _CONTROL_PAIR.iter_unpack(control[: got * _ANCILLARY])
-        else:
-            controls = ((0, -1, -1, 0, 0, 0, -1, -1, 0) for _ in range(got))
+            rows: Any = _SLOT_PAIR.iter_unpack(slots[: got * _SLOT])
+        else:  # another layout: every frame by the general reading below
+            rows = ((0, -1, -1, 0, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0, b"") for _ in range(got))
         sol, stamp_kind, drops_kind = _SOL_SOCKET, _SO_TIMESTAMPNS, SO_RXQ_OVFL
         fd_length, eff, err, rtr = _FD_LENGTH, CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_RTR_FLAG
         eff_mask, sff_mask, brs_flag = CAN_EFF_MASK, CAN_SFF_MASK, _BRS
         new_frame = _NEW_FRAME
-        data = memoryview(self.data)
-        for i, ((used, size), (can_id, length, flags, _res, len8, payload), cmsgs) in enumerate(
-            zip(
-                self.lengths.iter_unpack(headers),
-                _DATA8.iter_unpack(data[: got * _CANFD_MTU]),
-                controls,
-                strict=True,
-            )
+        for i, ((used, size), row) in enumerate(
+            zip(self.lengths.iter_unpack(headers), rows, strict=True)
         ):
-            _l1, level1, kind1, seconds, nanoseconds, _l2, level2, kind2, count = cmsgs
+            (
+                _l1, level1, kind1, seconds, nanoseconds, _l2, level2, kind2, count,
+                can_id, length, flags, _res, len8, payload,
+            ) = row  # fmt: skip
             if level1 == sol and kind1 == stamp_kind and seconds | nanoseconds:
                 if used == pair_size and level2 == sol and kind2 == drops_kind:
                     if count > dropped:
@@ -316,8 +319,8 @@ class _BulkReceiver:
                 frame = new_frame(Frame)
                 frame.timestamp = seconds + nanoseconds * 1e-9
                 frame.bus = bus
-                extended = frame.is_extended = bool(can_id & eff)
-                error = frame.is_error = bool(can_id & err)
+                extended = frame.is_extended = can_id & eff != 0
+                error = frame.is_error = can_id & err != 0
                 frame.arbitration_id = can_id & (eff_mask if extended or error else sff_mask)
                 if can_id & rtr:
                     frame.is_remote = True
@@ -329,8 +332,9 @@ class _BulkReceiver:
                 frame.dlc = length
                 append(frame)
                 continue
-            if size == _CANFD_MTU:
-                payload = _DATA.unpack_from(data, i * _CANFD_MTU)[5]
+            can_id, length, flags, _res, len8, payload = _DATA.unpack_from(
+                slots, i * _SLOT + _ANCILLARY
+            )
             if (
                 level1 == sol
                 and kind1 == stamp_kind
@@ -342,8 +346,8 @@ class _BulkReceiver:
                 timestamp = seconds + nanoseconds * 1e-9
                 count = -1
             else:  # another shape: walked as parse_frame walks Python's ancillary list
-                start = i * _ANCILLARY
-                timestamp, count = _walk_control(bytes(control[start : start + used]))
+                start = i * _SLOT
+                timestamp, count = _walk_control(bytes(slots[start : start + used]))
             if not timestamp:  # no kernel stamp (never on a CAN socket): the time it was read
                 timestamp = time.time()
             assert count is not None
