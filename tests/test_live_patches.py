@@ -161,6 +161,30 @@ def test_a_value_that_flips_back_between_broadcasts_is_not_lost(tmp_path: Path) 
     assert client == rest
 
 
+def test_a_quiet_devices_share_of_the_bus_follows_the_other_devices(tmp_path: Path) -> None:
+    """A device's load share is its bits over the whole bus's: it moves when only the
+    other devices send. A device that went quiet (offline, or its last frame one tick
+    before the others' at the end of a replay) is re-sent in its counters slot when the
+    bus's bits moved since its broadcast, so the dashboard's share is the REST share
+    (CI once read 0.11128 for 0.11126 at the end of a replay)."""
+    t0 = 1000.0
+    quiet = SPARK12_STATUS1  # SPARK #12: 1 s of status frames, then silence
+    busy = SPARK12_STATUS1 & ~0x3F | 13  # SPARK #13: sends on for 4 s
+    frames = [Frame(round(t0 + n * 0.02, 6), "can_s0", quiet, bytes(8)) for n in range(50)]
+    frames += [Frame(round(t0 + n * 0.02 + 0.01, 6), "can_s0", busy, bytes(8)) for n in range(200)]
+    driver = Driver(tmp_path, frames)
+    rt = driver.runtime
+    client = driver.snapshot()
+    for _ in range(60):  # 4 s of frames, then 2 s without (the last sends go out)
+        apply_devices(client, driver.tick())
+    rest = {d["key"]: d for d in rt.device_dicts()}
+    key = "can_s0/2/5/12"
+    assert rest[key]["status"] == "offline"
+    assert rest[key]["load_share"] == 0.2  # 50 of the bus's 250 frames, all alike
+    assert client[key]["load_share"] == rest[key]["load_share"]
+    assert client == rest
+
+
 def test_counters_only_sends_are_spread_over_the_second(tmp_path: Path) -> None:
     driver = Driver(tmp_path, list(DemoRobot(seed=3).frames(6.0)))
     rt = driver.runtime

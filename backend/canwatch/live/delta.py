@@ -125,6 +125,7 @@ class _SentDevice:
     tick: int  # the tick of that broadcast
     slot: int  # the tick of each second its counters-only updates go out in
     wire: dict[str, Any]
+    bus_bits: int  # its bus's bits on the wire then (its load share's denominator)
 
 
 #: What names a cansniffer row (frontend frameKey): always in a row patch.
@@ -268,7 +269,10 @@ class DeltaBuilder:
 
         A device never broadcast goes in full. Then a status change goes out at once; a
         counters-only change in the device's own slot of the second, at most once per
-        COUNTER_INTERVAL, so the second's sends spread over its ticks.
+        COUNTER_INTERVAL, so the second's sends spread over its ticks. A device with no
+        change of its own is looked at in its slot too when its bus's bits moved since
+        its broadcast: its load share is its bits over the bus's, and moves while only
+        the other devices send (an offline device, the end of a replay).
         """
         full: list[dict[str, Any]] = []
         patches: list[dict[str, Any]] = []
@@ -277,20 +281,26 @@ class DeltaBuilder:
         slots = self.counter_slots
         tick = self.state.tick_count
         slot_now = tick % slots
+        buses = monitor.buses
         for key, device in monitor.devices.items():
             last = sent.get(key)
+            bus = buses.get(device.bus)
+            bus_bits = bus.total_bits if bus is not None else 0
             if last is None:
                 wire = device_dict(monitor, device, live=True)
                 full.append(wire)
                 slot = zlib.crc32(key.encode()) % slots  # stable: not Python's salted hash
-                sent[key] = _SentDevice(wire["status"], tick, slot, wire)
+                sent[key] = _SentDevice(wire["status"], tick, slot, wire, bus_bits)
                 device.dirty = False
                 continue
-            if not device.dirty:
-                continue
-            status = device_status(device)
-            if status == last.status and (last.slot != slot_now or tick - last.tick < slots):
-                continue
+            if device.dirty:
+                status = device_status(device)
+                if status == last.status and (last.slot != slot_now or tick - last.tick < slots):
+                    continue
+            elif bus_bits == last.bus_bits or last.slot != slot_now or tick - last.tick < slots:
+                continue  # nothing of its own changed, nor its share of the bus
+            else:
+                status = device_status(device)
             wire = device_dict(monitor, device, live=True)
             device.dirty = False
             try:
@@ -300,7 +310,7 @@ class DeltaBuilder:
             else:
                 if patch is not None:
                     patches.append(patch)
-            last.status, last.tick, last.wire = status, tick, wire
+            last.status, last.tick, last.wire, last.bus_bits = status, tick, wire, bus_bits
         return full, patches
 
     def _changed_buses(self, now: float) -> list[dict[str, Any]]:
