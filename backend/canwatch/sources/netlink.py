@@ -515,7 +515,11 @@ class BusHealthPoller:
         # one ``ip -batch -`` child for the every-link read (see ip_batch), only with
         # the real runner: a test's runner answers one-shot calls
         self._batch: IpBatch | None = (
-            IpBatch([*self.command()[:-2], "-force", "-batch", "-"], timeout, MAX_OUTPUT_BYTES)
+            IpBatch(
+                [ip, "-details", "-statistics", "-json", "-force", "-batch", "-"],
+                timeout,
+                MAX_OUTPUT_BYTES,
+            )
             if runner is None
             else None
         )
