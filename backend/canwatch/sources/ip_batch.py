@@ -1,9 +1,8 @@
 """One long-running ``ip -batch -`` child that answers bus health's once-a-second read.
 
 Starting ``ip`` costs far more than what it then does: a fork, an exec, the dynamic
-linker and libbpf, then one netlink dump (about 3 ms of CPU a call here, a tenth of
-canwatch's whole budget beside a robot program at one call a second; BENCHMARKS.md,
-footprint). In batch mode one ``ip`` reads commands from its stdin and, with
+linker and libbpf, then one netlink dump (about 2 ms of CPU a poll here with canwatch's
+side of the spawn, 0.05 ms in batch mode: BENCHMARKS.md, footprint). In batch mode one ``ip`` reads commands from its stdin and, with
 ``-json``, writes each command's answer as one JSON line and flushes it (iproute2's
 JSON writer flushes when a command's document ends; 6.1 here, a test holds it). So the
 bus health poller keeps one child and writes ``link show`` to it each poll: the same

@@ -582,7 +582,7 @@ class BusHealthPoller:
 
     async def _read_buses(self) -> list[BusHealth | BaseException]:
         # One ``ip`` for all the buses when there are several or the batch child
-        # answers (each one-shot call costs about 3 ms of CPU: BENCHMARKS.md,
+        # answers (each one-shot call costs about 2 ms of CPU: BENCHMARKS.md,
         # footprint). A bus that call does not show is read
         # on its own the first time, so its reason (``Device "can_s4" does not exist.``,
         # a timeout) is its own; while the one call goes on not showing it, that reason
