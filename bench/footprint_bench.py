@@ -60,8 +60,10 @@ from typing import Any
 import httpx
 from websockets.sync.client import connect
 
+import socketcan_shim as shim
 from canwatch.frame import Frame
 from canwatch.sources.demo import DemoRobot
+from canwatch.sources.socketcan import RCVBUF_BYTES
 
 BENCH = Path(__file__).resolve().parent
 SHIM = BENCH / "socketcan_shim.py"
@@ -319,8 +321,13 @@ def one_run(
     nt, nt_port = start_nt_server(workdir)
     buses = [f"can_s{i}" for i in range(load.buses)]
     pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in buses]
-    for _, server_end in pairs:
+    for sender_end, server_end in pairs:
         server_end.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        # the queue's byte budget is the sender's: the one the server's CAN socket would
+        # have (its SO_RCVBUF, capped at a default rmem_max, doubled; socketcan_shim.py)
+        sender_end.setsockopt(
+            socket.SOL_SOCKET, socket.SO_SNDBUF, min(RCVBUF_BYTES, shim.ROBOT_RMEM_MAX)
+        )
     argv = [sys.executable, str(SHIM), "serve", "--host", "127.0.0.1", "--port", "0"]
     for bus in buses:
         argv += ["--bus", f"socketcan:{bus}"]

@@ -10,8 +10,12 @@ reader, ``recvmsg`` with the kernel's ``SO_TIMESTAMPNS`` timestamp and the 16-by
 then canwatch's whole server. Where the socket comes from:
 
 - ``$CANWATCH_BENCH_SOCKET_FDS=can_s0=5,can_s1=6``: one end of a connected socketpair
-  the benchmark made and passed in. Its queue is bounded by bytes (the send buffer),
-  about 270 frames as on a CAN socket, where a named datagram socket holds only 11;
+  the benchmark made and passed in. Its queue is bounded by bytes, the sender's send
+  budget (a named datagram socket holds only 11 frames): the benchmark gives it the
+  receive budget a CAN socket of the server would get from the kernel of a SystemCore
+  or laptop with the default ``net.core.rmem_max`` (:data:`ROBOT_RMEM_MAX`: the
+  server's ``SO_RCVBUF`` capped there, doubled), about 550 frames; the server's socket
+  caps its own ``SO_RCVBUF`` the same way, so it reads back what that kernel would say;
 - ``$CANWATCH_BENCH_SOCKET_DIR``: a socket bound at ``<dir>/<channel>.sock``.
 
     CANWATCH_BENCH_SOCKET_DIR=/tmp/x python bench/socketcan_shim.py serve --bus socketcan:can_s0
@@ -28,6 +32,7 @@ from __future__ import annotations
 import os
 import socket
 import sys
+from typing import Any
 
 import can.interfaces.socketcan.socketcan as socketcan
 
@@ -41,8 +46,23 @@ SOCKET_FDS = dict(
 )
 
 
+#: net.core.rmem_max of a default Linux kernel: this VM's is 4 MiB, a controller's is
+#: likely the default; the SO_RCVBUF the server asks for is capped here (as that kernel
+#: caps it) before this kernel doubles it
+ROBOT_RMEM_MAX = 212_992
+
+
+class RobotSocket(socket.socket):
+    """An AF_UNIX datagram socket whose SO_RCVBUF is capped as a default kernel caps it."""
+
+    def setsockopt(self, level: int, option: int, value: Any, *rest: Any) -> None:
+        if level == socket.SOL_SOCKET and option == socket.SO_RCVBUF and isinstance(value, int):
+            value = min(value, ROBOT_RMEM_MAX)
+        super().setsockopt(level, option, value, *rest)
+
+
 def create_socket() -> socket.socket:
-    return socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    return RobotSocket(socket.AF_UNIX, socket.SOCK_DGRAM)
 
 
 def bind_socket(sock: socket.socket, channel: str = "can0") -> None:

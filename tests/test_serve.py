@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import io
 import json
 import os
 import re
@@ -14,9 +16,13 @@ from pathlib import Path
 
 import httpx
 import pytest
+from fastapi import FastAPI
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+import canwatch.api.server as server_module
+from canwatch.api.server import make_server
+from canwatch.config import Settings
 from tests.test_api import write_robot_log
 
 CANWATCH = [sys.executable, "-m", "canwatch.cli"]
@@ -173,3 +179,32 @@ def test_bad_input_is_one_line_and_exit_2(
     assert len(errors) == 1, proc.stderr
     if not proc.stderr.startswith("usage:"):  # ours, not argparse's (which adds usage)
         assert proc.stderr.count("\n") == 1, proc.stderr
+
+
+async def test_the_servers_loop_sleeps_long_and_still_stops_at_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """uvicorn's main loop wakes ten times a second to notice a shutdown; canwatch's
+    sleeps MAIN_LOOP_S (each wake-up costs a cold core beside a robot program) and is
+    woken by the shutdown request itself, not by its timer."""
+    monkeypatch.setattr(server_module, "MAIN_LOOP_S", 60.0)  # only a request can end it
+    server = make_server(FastAPI(), Settings(port=0), out=io.StringIO())
+    counters: list[int] = []
+    on_tick = server.on_tick
+
+    async def counting(counter: int) -> bool:
+        counters.append(counter)
+        return await on_tick(counter)
+
+    monkeypatch.setattr(server, "on_tick", counting)
+    task = asyncio.create_task(server.serve())
+    deadline = time.monotonic() + 10
+    while not server.started:
+        assert time.monotonic() < deadline and not task.done()
+        await asyncio.sleep(0.01)
+    await asyncio.sleep(1.0)
+    assert counters == [0]  # uvicorn's own loop: 10 wake-ups by now
+    assert any(name == b"date" for name, _ in server.server_state.default_headers)
+    server.should_exit = True
+    await asyncio.wait_for(task, 10.0)  # not the 60 s sleep
+    assert counters == [0, 10]  # one more look, then out; the Date header's count kept

@@ -28,11 +28,13 @@ from canwatch.sources.base import SourceStatus
 from canwatch.sources.bus import LiveBusSource, parse_bus_spec
 from canwatch.sources.readers import frame_from_message
 from canwatch.sources.socketcan import (
+    FRAME_CHARGE_BYTES,
+    QUEUE_FILL,
     SO_RXQ_OVFL,
-    TARGET_BATCH,
     SocketcanReader,
     _walk_control,
     parse_frame,
+    queue_room,
 )
 
 EFF, RTR, ERR = 0x80000000, 0x40000000, 0x20000000
@@ -204,9 +206,9 @@ async def test_live_socketcan_bus_reads_in_batches(socketcan_on_unix: Path) -> N
     frames = [f for batch in batches for f in batch]
     assert [f.data[0] for f in frames] == [n & 0xFF for n in range(sent)]  # all, in order
     assert all(f.bus == "can_s0" for f in frames)
-    # coalesced: far fewer batches than frames (about TARGET_BATCH frames each)
+    # coalesced: far fewer batches than frames, none over the queue's room
     assert len(batches) < sent / 10, len(batches)
-    assert max(map(len, batches)) <= 4 * TARGET_BATCH
+    assert source._socketcan is None or max(map(len, batches)) <= source._socketcan.queue_frames
     assert source.status is SourceStatus.STOPPED
 
 
@@ -350,6 +352,114 @@ def test_control_data_of_any_shape_is_walked() -> None:
     drops = drops.ljust(socket.CMSG_SPACE(4), b"\0")
     assert _walk_control(drops + stamp) == (pytest.approx(1_773_502_200.25), 7)
     assert _walk_control(b"") == (0.0, -1)
+
+
+def test_the_queues_room_is_read_from_the_socket() -> None:
+    """The reader's sleep is set by the room the kernel gave its socket: the receive
+    budget it reads back (socket(7): asked, capped at rmem_max, doubled) over what a
+    frame is charged; a socket that cannot say gets the kernel's default budget."""
+    sender, receiver = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        receiver.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 100_000)
+        budget = receiver.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        assert budget == 200_000  # doubled by the kernel
+        assert queue_room(receiver) == budget // FRAME_CHARGE_BYTES
+        reader = SocketcanReader(receiver, "can_s0")  # asks for 1 MiB itself
+        got = receiver.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        assert reader.queue_frames == got // FRAME_CHARGE_BYTES >= 400
+        assert reader.wake_frames == int(reader.queue_frames * QUEUE_FILL)
+        # what a frame really costs (a 16-byte datagram here, as a CAN frame there) is
+        # less than the charge assumed: the room is never overestimated
+        sender.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 100_000)
+        sender.setblocking(False)
+        held = 0
+        with pytest.raises(BlockingIOError):
+            while True:
+                sender.send(bytes(16))
+                held += 1
+        assert held > 200_000 // FRAME_CHARGE_BYTES
+    finally:
+        sender.close()
+        receiver.close()
+    assert queue_room(object()) == 212_992 // FRAME_CHARGE_BYTES
+
+
+async def test_a_bus_that_turns_busy_under_the_ticker_wakes_its_reader_in_time() -> None:
+    """A reader that slept through a quiet start is never woken by its timer while the
+    ticker's takes keep putting it off; each take sets its sleep from the rate the take
+    saw, so when the bus turns busier than one queue per tick the reader wakes itself
+    before its queue is full. Before, the quiet sleep stayed: the queue overflowed at
+    every tick (the kernel drops those frames; here the sender cannot send them)."""
+    sndbuf = 40_000  # a small queue, so that small rates overflow it between two ticks
+    probe, probe_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    probe.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, sndbuf)
+    probe.setblocking(False)
+    room = 0
+    with pytest.raises(BlockingIOError):
+        while True:
+            probe.send(can_frame(0x02051800 | EFF, bytes(8)))
+            room += 1
+    probe.close()
+    probe_end.close()
+    sender, receiver = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    receiver.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    sender.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, sndbuf)
+    sender.setblocking(False)
+    reader = SocketcanReader(receiver, "can_s0")
+    # an AF_UNIX queue is bounded by the sender's budget, not the receiver's: tell the
+    # reader its real room; it wakes at a quarter of it (margin for a loaded machine)
+    reader.queue_frames, reader.wake_frames = room, room // 4
+    got: list[int] = []
+    sent = dropped = 0
+
+    async def read() -> None:
+        async for batch in reader.batches():
+            got.extend(int.from_bytes(f.data[:4], "little") for f in batch)
+
+    async def tick() -> None:  # the live ticker: takes every queued frame each 100 ms
+        while True:
+            await asyncio.sleep(0.1)
+            got.extend(int.from_bytes(f.data[:4], "little") for f in reader.take())
+
+    async def send(per_tick: float, seconds: float) -> None:
+        nonlocal sent, dropped
+        rate = per_tick * room / 0.1  # frames/s
+        start = time.monotonic()
+        due_before = 0
+        while (elapsed := time.monotonic() - start) < seconds:
+            due = int(elapsed * rate)
+            # a late step sends at most three steps' worth: a stalled test machine
+            # must not turn into a burst no bus delivers
+            for _ in range(min(due - due_before, max(1, int(rate * 0.006)))):
+                try:
+                    sender.send(can_frame(0x02051800 | EFF, sent.to_bytes(4, "little") + bytes(4)))
+                except BlockingIOError:
+                    dropped += 1  # the queue is full: the kernel would drop it
+                sent += 1
+            due_before = due
+            await asyncio.sleep(0.002)
+
+    tasks = [asyncio.create_task(read()), asyncio.create_task(tick())]
+    try:
+        await send(0.1, 0.3)  # quiet: the reader sleeps long, the ticker reads
+        assert reader._timer is not None and reader._delay > 0.1  # longer than a tick
+        await send(0.5, 0.3)
+        await send(0.8, 0.3)
+        await send(1.2, 0.8)  # more than the queue holds between two ticks
+        busy_delay = reader._delay
+        deadline = time.monotonic() + 10
+        while len(got) < sent - dropped:
+            assert time.monotonic() < deadline, (len(got), sent, dropped)
+            await asyncio.sleep(0.01)
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        sender.close()
+        receiver.close()
+    assert dropped == 0, f"{dropped} of {sent} frames found the queue ({room}) full"
+    assert got == list(range(sent))  # every frame once, in order
+    assert busy_delay < 0.1  # busy: it wakes itself between two ticks
 
 
 async def test_a_timed_wake_up_reads_every_bus_and_loses_nothing() -> None:

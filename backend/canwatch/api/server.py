@@ -5,10 +5,16 @@ shutdown, so the process would die of the signal (exit -15 or a KeyboardInterrup
 traceback) even though everything was closed properly. Here the first SIGINT/SIGTERM
 asks for the graceful shutdown (the lifespan closes sources and flushes the
 recording), a second one forces it, and ``run_server`` returns 0.
+
+uvicorn's main loop wakes ten times a second to notice a shutdown request (and
+refreshes its ``Date`` header once a second). Beside a robot program every wake-up
+costs a cold core (BENCHMARKS.md, footprint), so canwatch's wakes once a second and at
+once when ``should_exit`` is set (by a signal, the lifespan or a test).
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import signal
 import socket
@@ -44,15 +50,51 @@ WS_PING_TIMEOUT_S = 20.0
 # small buffer makes a slow client's queue overflow early, so it gets a fresh snapshot
 # instead (newest wins). 128 KiB still moves a recording download at LAN speed.
 SEND_BUFFER_BYTES = 64 * 1024
+#: how often the server's main loop wakes (uvicorn's own: 0.1 s); a shutdown request
+#: wakes it at once
+MAIN_LOOP_S = 1.0
+#: uvicorn's on_tick(counter) refreshes the Date header when counter % 10 == 0
+_UVICORN_TICKS_PER_S = 10
 
 
 class CanwatchServer(uvicorn.Server):
     """uvicorn.Server that exits cleanly on SIGTERM and reports where it listens."""
 
     def __init__(self, config: uvicorn.Config, out: TextIO = sys.stderr) -> None:
+        self._should_exit = False
+        self._exit_requested: tuple[asyncio.AbstractEventLoop, asyncio.Event] | None = None
         super().__init__(config)
         self.out = out
         self.bound: list[tuple[str, int]] = []
+
+    @property
+    def should_exit(self) -> bool:
+        return self._should_exit
+
+    @should_exit.setter
+    def should_exit(self, value: bool) -> None:
+        self._should_exit = value
+        requested = self._exit_requested
+        if value and requested is not None:
+            loop, event = requested
+            # from a signal handler, another thread or the loop itself alike
+            with contextlib.suppress(RuntimeError):  # the loop is closed: nothing waits
+                loop.call_soon_threadsafe(event.set)
+
+    async def main_loop(self) -> None:
+        """uvicorn's main loop at MAIN_LOOP_S instead of 0.1 s, woken by should_exit."""
+        event = asyncio.Event()
+        self._exit_requested = (asyncio.get_running_loop(), event)
+        try:
+            counter = 0
+            should_exit = await self.on_tick(counter)
+            while not should_exit:
+                counter = (counter + _UVICORN_TICKS_PER_S) % 864_000  # uvicorn's wrap
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(event.wait(), MAIN_LOOP_S)
+                should_exit = await self.on_tick(counter)
+        finally:
+            self._exit_requested = None
 
     async def serve(self, sockets: list[socket.socket] | None = None) -> None:
         if sockets is None:

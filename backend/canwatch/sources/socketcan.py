@@ -10,16 +10,21 @@ only the reading is ours:
 
 - the event loop wakes when the socket is readable, then :func:`drain` takes every
   queued frame with non-blocking ``recvmsg`` calls (at most ``MAX_BATCH``) as one batch;
-- after a batch the reader sleeps long enough for about ``TARGET_BATCH`` frames to
-  arrive (5 to 250 ms), so frames gather in the kernel's receive queue meanwhile and
-  every per-batch cost of the pipeline is paid once per hundred frames. Nothing is late
-  in log time: the kernel stamps each frame when it arrives (``SO_TIMESTAMPNS``, the
-  stamp python-can reads too), the dashboard's tick is 100 ms anyway, and 100 frames
-  are well inside the kernel's queue (about 270 in the default 208 KiB receive buffer);
+- after a batch the reader sleeps until its socket's queue would be about half full
+  (``QUEUE_FILL`` of :func:`queue_room`, 5 to 250 ms), so frames gather in the kernel's
+  receive queue meanwhile and every per-batch cost of the pipeline is paid once per
+  hundred frames or more. Nothing is late in log time: the kernel stamps each frame
+  when it arrives (``SO_TIMESTAMPNS``, the stamp python-can reads too), and the
+  dashboard's tick is 100 ms anyway. The queue's room is read from the socket: the
+  receive budget the kernel set (``SO_RCVBUF``, asked at 1 MiB, capped at
+  ``net.core.rmem_max`` and doubled, socket(7): 416 KiB on a default kernel) over what
+  it charges a frame (``FRAME_CHARGE_BYTES``), about 400 frames;
 - the live ticker takes every queued frame itself before it judges (:meth:`take`, so it
   sees every frame up to its time) and puts the reader's wake-up off by a whole sleep:
-  the reader then wakes on its own only when the ticker is late or the bus is busy
-  (about 100 frames between two ticks); on a quiet bus never (BENCHMARKS.md, footprint);
+  the reader then wakes on its own only when the ticker is late or the bus is busier
+  than half a queue per tick (about 2,000 frames/s on a default kernel); on a quiet
+  bus never. A wake-up costs a cold core beside a robot program, so at the realistic
+  load the tick does all the reading (BENCHMARKS.md, footprint);
 - a reader that wakes on its timer empties the other buses' sockets too
   (:meth:`SocketcanReader.prefetch`: their frames wait for their next batch or the
   ticker's take, their own wake-ups are put off), so the buses share one wake-up
@@ -71,17 +76,26 @@ from canwatch.frame import (
 
 logger = logging.getLogger(__name__)
 
-#: after a batch the reader sleeps long enough for about TARGET_BATCH frames to arrive,
-#: between COALESCE_MIN_S and COALESCE_MAX_S: 50 ms on a 2,000 frames/s bus, 13 ms on a
-#: saturated one (7,800 frames/s; about 100 frames, well inside the kernel's queue), and
-#: on a quiet bus (heartbeats only) longer than the live ticker's 100 ms, which takes
-#: the frames itself before it judges
-TARGET_BATCH: Final = 100
+#: after a batch the reader sleeps until its queue would be QUEUE_FILL full, between
+#: COALESCE_MIN_S and COALESCE_MAX_S: on a default kernel (room for ~400 frames) 108 ms
+#: on a 1,900 frames/s bus, so the 100 ms tick reads it first; 26 ms on a saturated one
+#: (7,800 frames/s); on a quiet bus (heartbeats only) longer than the live ticker's
+#: 100 ms, which takes the frames itself before it judges
+QUEUE_FILL: Final = 0.5
+RATE_MIN_S: Final = 0.004  # the shortest time a take measures a rate over (< COALESCE_MIN_S)
 COALESCE_MIN_S: Final = 0.005
 COALESCE_MAX_S: Final = 0.250
 MAX_BATCH: Final = 5000
-#: asked for; the kernel caps it at net.core.rmem_max (the default, 208 KiB, holds ~270)
+#: asked for; the kernel caps it at net.core.rmem_max (208 KiB by default) and doubles
+#: it (socket(7)): a receive budget of 416 KiB on a default kernel
 RCVBUF_BYTES: Final = 1 << 20
+#: the budget when the socket cannot say (net.core.rmem_default, not doubled)
+DEFAULT_RCVBUF_BYTES: Final = 212_992
+#: What the kernel charges the receive budget per queued frame: the frame's sk_buff
+#: "truesize" (its data, ``skb_shared_info`` and ``struct sk_buff``), about 700-770
+#: bytes on a 64-bit kernel for a Classical or an FD frame (a 16-byte AF_UNIX datagram
+#: here: 766). Taken high, so the queue's room is under- rather than overestimated.
+FRAME_CHARGE_BYTES: Final = 1024
 SO_RXQ_OVFL: Final = 40  # socket(7): a uint32 drop count with every message
 _SO_TIMESTAMPNS: Final = constants.SO_TIMESTAMPNS
 _ANCILLARY: Final = socket.CMSG_SPACE(16) + socket.CMSG_SPACE(4)  # timespec + drop count
@@ -386,6 +400,16 @@ class _BulkReceiver:
         return dropped
 
 
+def queue_room(sock: Any) -> int:
+    """Frames ``sock``'s receive queue holds before the kernel drops one (an estimate,
+    low rather than high): the receive budget the kernel set over FRAME_CHARGE_BYTES."""
+    try:
+        budget = int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+    except (OSError, AttributeError, TypeError, ValueError):
+        budget = DEFAULT_RCVBUF_BYTES
+    return max(16, budget // FRAME_CHARGE_BYTES)
+
+
 class SocketcanReader:
     """Reads one SocketCAN socket in batches on the running event loop."""
 
@@ -398,6 +422,9 @@ class SocketcanReader:
         #: frames taken by either the reader or the ticker (the rate the sleep is set by)
         self.frames_read = 0
         self._delay = COALESCE_MAX_S
+        # the reading rate the sleep is set by: frames_read since this monotonic time
+        self._rate_since = time.monotonic()
+        self._rate_counted = 0
         self._wake: asyncio.Future[bool] | None = None
         #: frames read when another bus's reader woke (prefetch), for the next batch
         self._carry: list[Frame] = []
@@ -413,6 +440,10 @@ class SocketcanReader:
                 sock.setsockopt(socket.SOL_SOCKET, option, value)
             except OSError as exc:  # an old kernel: losses are then only in `ip -s link`
                 logger.debug("%s: socket option %d not set: %s", bus, option, exc)
+        #: the frames the queue holds (queue_room) and those it may hold when the
+        #: reader's own wake-up comes (QUEUE_FILL of them)
+        self.queue_frames = queue_room(sock)
+        self.wake_frames = max(1, int(self.queue_frames * QUEUE_FILL))
 
     def drain(self, limit: int = MAX_BATCH) -> list[Frame]:
         """Every frame queued now (at most ``limit``); raises OSError when the socket fails."""
@@ -463,10 +494,33 @@ class SocketcanReader:
     def take(self) -> list[Frame]:
         """Every frame queued now, taken by the live ticker before it judges (so it sees
         every frame up to its time); the reader's own wake-up is then put off by a whole
-        sleep, so it only wakes when the ticker is late or the bus is busy."""
+        sleep, so it only wakes when the ticker is late or the bus is busy.
+
+        The sleep is set again from the rate the ticker sees: a reader that slept
+        through a quiet start is never woken by its timer while the ticker keeps
+        putting it off, so a bus that turns busy would otherwise keep the quiet sleep
+        and overflow its queue between two ticks."""
         batch = self._drain_with_carry()
+        now = time.monotonic()
+        if now - self._rate_since >= RATE_MIN_S:  # else too short to measure: kept
+            self._retime(now)
         self._put_off()
         return batch
+
+    def _retime(self, now: float) -> None:
+        """Set the sleep so that the queue is about QUEUE_FILL full when it ends, from
+        the frames read (by the reader and the ticker) since the last retiming. Frames
+        found at once after a quiet wait are taken to have come within a millisecond."""
+        rate = (self.frames_read - self._rate_counted) / max(now - self._rate_since, 1e-3)
+        self._restart_rate(now)
+        self._delay = (
+            min(COALESCE_MAX_S, max(COALESCE_MIN_S, self.wake_frames / rate))
+            if rate > 0
+            else COALESCE_MAX_S
+        )
+
+    def _restart_rate(self, now: float) -> None:
+        self._rate_since, self._rate_counted = now, self.frames_read
 
     def _drain_with_carry(self) -> list[Frame]:
         """The frames kept by :meth:`prefetch`, then every frame queued now; raises
@@ -513,8 +567,7 @@ class SocketcanReader:
         """Batches until the socket fails (the error is raised, after any frames kept)."""
         loop = asyncio.get_running_loop()
         fd = self.sock.fileno()
-        last = loop.time()
-        counted = self.frames_read
+        self._restart_rate(time.monotonic())
         group = _SLEEPERS.setdefault(loop, set())
         group.add(self)
         timed_out = False
@@ -533,17 +586,14 @@ class SocketcanReader:
                         if other is not self:
                             other.prefetch()
                     timed_out = False
-                now = loop.time()
                 if batch:
                     self.batches_read += 1
                     yield batch
                     if len(batch) >= MAX_BATCH:
-                        last, counted = now, self.frames_read
+                        self._restart_rate(time.monotonic())
                         continue  # more is waiting: take it now
                     # the rate counts the frames the ticker took meanwhile too
-                    rate = (self.frames_read - counted) / max(now - last, 1e-3)
-                    last, counted = now, self.frames_read
-                    self._delay = min(COALESCE_MAX_S, max(COALESCE_MIN_S, TARGET_BATCH / rate))
+                    self._retime(time.monotonic())
                     wake = self._wake = loop.create_future()
                     self._timer = loop.call_later(self._delay, _timed_out, wake)
                     try:
@@ -558,7 +608,7 @@ class SocketcanReader:
                     await readable
                 finally:
                     loop.remove_reader(fd)
-                last, counted = loop.time(), self.frames_read
+                self._restart_rate(time.monotonic())  # the quiet wait is no rate
         finally:
             group.discard(self)
             if not group:
