@@ -23,7 +23,7 @@ import pytest
 
 from canwatch.config import Settings
 from canwatch.frame import Frame
-from canwatch.live.runtime import LiveRuntime
+from canwatch.live.runtime import LiveRuntime, merge_in_time
 from canwatch.sources.base import SourceStatus
 from canwatch.sources.bus import LiveBusSource, parse_bus_spec
 from canwatch.sources.readers import frame_from_message
@@ -36,6 +36,7 @@ from canwatch.sources.socketcan import (
     parse_frame,
     queue_room,
 )
+from tests.scenario import HEARTBEAT, heartbeat_payload
 
 EFF, RTR, ERR = 0x80000000, 0x40000000, 0x20000000
 SO_TIMESTAMPNS = 35
@@ -517,6 +518,69 @@ async def test_a_timed_wake_up_reads_every_bus_and_loses_nothing() -> None:
         for sender, receiver in pairs:
             sender.close()
             receiver.close()
+
+
+async def test_two_live_buses_are_judged_in_time_order_without_false_silences(
+    socketcan_on_unix: Path, tmp_path: Path
+) -> None:
+    """Each bus is its own live source, so a tick processes one batch per bus. Put one
+    after the other, the first bus's heartbeats of the whole tick came before any of the
+    second's: the second looked silent at the first's time (a false bus_heartbeat_lost
+    and its restore, five a second on a two-bus robot). Merged in time order, a robot
+    whose buses both carry the heartbeat raises nothing; one bus that stops still does."""
+    sources = [LiveBusSource(parse_bus_spec(f"socketcan:can_s{n}")) for n in range(2)]
+    runtime = LiveRuntime(Settings(bus_health=False, record_dir=tmp_path / "rec"), sources)
+    sender = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    paths = [str(socketcan_on_unix / f"can_s{n}.sock") for n in range(2)]
+    beat = can_frame(HEARTBEAT | EFF, heartbeat_payload(enabled=True, match_time=100))
+
+    def kinds() -> list[str]:
+        return [e.kind for e in runtime.monitor.events.events if "heartbeat" in e.kind]
+
+    try:
+        await runtime.start()
+        ticker = runtime._ticker
+        assert ticker is not None
+        ticker.cancel()  # ticks by hand: one every 8 heartbeats (160 ms, a late tick)
+        await asyncio.gather(ticker, return_exceptions=True)
+        deadline = time.monotonic() + 10
+        while any(s.status is not SourceStatus.ACTIVE for s in sources):
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.01)
+        for n in range(64):  # both buses carry the heartbeat every 20 ms
+            for path in paths if n % 2 else paths[::-1]:
+                sender.sendto(beat, path)
+            await asyncio.sleep(0.02)
+            if n % 8 == 7:
+                runtime.tick()
+        matches = runtime.monitor.heartbeats.matches
+        assert matches["can_s0"].judged and matches["can_s1"].judged  # silences are judged
+        assert kinds() == []
+        for n in range(16):  # can_s1 stops: a real bus silence, told once
+            sender.sendto(beat, paths[0])
+            await asyncio.sleep(0.02)
+            if n % 8 == 7:
+                runtime.tick()
+        assert kinds() == ["bus_heartbeat_lost"]
+        assert "bus_heartbeat_lost:can_s1" in runtime.monitor.alarms
+    finally:
+        sender.close()
+        await runtime.stop()
+
+
+def test_batches_merge_in_time_each_in_its_own_order() -> None:
+    def frames(bus: str, stamps: list[float]) -> list[Frame]:
+        return [Frame(t, bus, n, b"") for n, t in enumerate(stamps)]
+
+    a = frames("can_s0", [1.0, 1.1, 1.3])
+    b = frames("can_s1", [1.05, 1.2, 1.25])
+    assert [f.timestamp for f in merge_in_time([a, b])] == [1.0, 1.05, 1.1, 1.2, 1.25, 1.3]
+    # the wall clock set back inside one bus's batch: that batch is never reordered
+    stepped = frames("can_s1", [1.05, 0.5, 0.6])
+    merged = merge_in_time([a, stepped])
+    assert [f for f in merged if f.bus == "can_s1"] == stepped
+    assert [f for f in merged if f.bus == "can_s0"] == a
+    assert len(merged) == 6
 
 
 async def test_live_batches_wait_for_the_tick_and_none_is_lost(

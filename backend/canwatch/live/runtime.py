@@ -26,8 +26,10 @@ the REST and snapshot answers read that same state between two ticks.
 from __future__ import annotations
 
 import asyncio
+import heapq
 import logging
 import math
+import operator
 import secrets
 import time
 from collections import deque
@@ -61,6 +63,28 @@ FRAMES_INTERVAL = 0.1  # frames messages (cansniffer view): at most 10 per secon
 SNAPSHOT_EVENTS = 200  # newest events in a snapshot
 _SNAPSHOT_HEAD = '{"type":"snapshot","seq":'
 NON_LIVE_KINDS = frozenset({"replay", "demo"})  # sources that carry their own clock
+
+
+_TIMESTAMP = operator.attrgetter("timestamp")
+
+
+def merge_in_time(batches: Sequence[Sequence[Frame]]) -> list[Frame]:
+    """The frames of several live batches (one per bus and reading) as one list in
+    timestamp order, each batch's own order kept.
+
+    The monitor reads frames in time order across buses: one bus's frames of the last
+    100 ms put ahead of another's make that other bus look silent at the first one's
+    time (a false ``bus_heartbeat_lost`` and its restore, five a second on a two-bus
+    robot). A stable sort is that merge when every batch's stamps run forward (the
+    kernel stamps a socket's frames in arrival order); a batch that steps back (the
+    wall clock set back) is merged as it is instead, never reordered within itself.
+    """
+    merged = [f for batch in batches for f in batch]
+    stamps = [list(map(_TIMESTAMP, batch)) for batch in batches]
+    if all(s == sorted(s) for s in stamps):
+        merged.sort(key=_TIMESTAMP)
+        return merged
+    return list(heapq.merge(*batches, key=_TIMESTAMP))
 
 
 def is_live_source(source: FrameSource) -> bool:
@@ -228,14 +252,17 @@ class LiveRuntime:
             self.recordings.write(batch)
 
     def _flush_pending(self) -> None:
-        """Process every live batch waiting, as one batch, then move the live clocks."""
+        """Process every live batch waiting, as one batch in time order (see
+        :func:`merge_in_time`), then move the live clocks."""
         pending = self._pending
         if not pending:
             return
         waiting = pending[:]
         pending.clear()
         self._pending_frames = 0
-        self._process(waiting[0][1] if len(waiting) == 1 else [f for _, b, _ in waiting for f in b])
+        self._process(
+            waiting[0][1] if len(waiting) == 1 else merge_in_time([b for _, b, _ in waiting])
+        )
         clock = self._live_clock
         bus_source = self._bus_source
         for source, batch, arrived in waiting:
