@@ -28,6 +28,7 @@ from canwatch.sources.base import SourceStatus
 from canwatch.sources.bus import LiveBusSource, parse_bus_spec
 from canwatch.sources.readers import frame_from_message
 from canwatch.sources.socketcan import (
+    COALESCE_MIN_S,
     FRAME_CHARGE_BYTES,
     QUEUE_FILL,
     SO_RXQ_OVFL,
@@ -461,6 +462,49 @@ async def test_a_bus_that_turns_busy_under_the_ticker_wakes_its_reader_in_time()
     assert dropped == 0, f"{dropped} of {sent} frames found the queue ({room}) full"
     assert got == list(range(sent))  # every frame once, in order
     assert busy_delay < 0.1  # busy: it wakes itself between two ticks
+
+
+async def test_a_busy_loop_shortens_the_readers_sleep() -> None:
+    """The queue fills on while the event loop is busy (a long tick at a high rate): a
+    timer that fired late shortens the sleeps after it by that lateness."""
+    sender, receiver = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    receiver.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    reader = SocketcanReader(receiver, "can_s0")
+    got: list[int] = []
+
+    async def read() -> None:
+        async for batch in reader.batches():
+            got.extend(f.arbitration_id for f in batch)
+
+    task = asyncio.create_task(read())
+    try:
+        for n in range(3):  # a steady trickle: the reader sleeps on its timer
+            sender.send(can_frame(0x02051800 | EFF | n, bytes(8)))
+            await asyncio.sleep(0.03)
+        deadline = time.monotonic() + 10
+        while reader._timer is None:
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.005)
+        timer = reader._timer
+        assert reader._stall == 0.0
+        time.sleep(max(0.0, timer.when() - asyncio.get_running_loop().time()) + 0.08)
+        sender.send(can_frame(0x02051800 | EFF | 3, bytes(8)))
+        while len(got) < 4:  # the late wake-up reads it
+            assert time.monotonic() < deadline
+            await asyncio.sleep(0.001)
+        stall = reader._stall
+        assert stall >= 0.07
+        # a rate whose plain sleep is 240 ms: the sleep is that, less the lateness
+        now = time.monotonic()
+        reader._rate_since, reader._rate_counted = now - 1.0, reader.frames_read - 0
+        reader._rate_counted -= round(reader.wake_frames / 0.24)
+        reader._retime(now)
+        assert reader._delay == pytest.approx(max(COALESCE_MIN_S, 0.24 - stall), abs=0.005)
+    finally:
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+        sender.close()
+        receiver.close()
 
 
 async def test_a_timed_wake_up_reads_every_bus_and_loses_nothing() -> None:

@@ -18,7 +18,9 @@ only the reading is ours:
   dashboard's tick is 100 ms anyway. The queue's room is read from the socket: the
   receive budget the kernel set (``SO_RCVBUF``, asked at 1 MiB, capped at
   ``net.core.rmem_max`` and doubled, socket(7): 416 KiB on a default kernel) over what
-  it charges a frame (``FRAME_CHARGE_BYTES``), about 400 frames;
+  it charges a frame (``FRAME_CHARGE_BYTES``), about 400 frames. The queue fills on
+  while the loop is busy (a long tick at the 5-bus limit), so the sleep is shortened
+  by how late the reader's timer fired lately;
 - the live ticker takes every queued frame itself before it judges (:meth:`take`, so it
   sees every frame up to its time) and puts the reader's wake-up off by a whole sleep:
   the reader then wakes on its own only when the ticker is late or the bus is busier
@@ -425,6 +427,7 @@ class SocketcanReader:
         # the reading rate the sleep is set by: frames_read since this monotonic time
         self._rate_since = time.monotonic()
         self._rate_counted = 0
+        self._stall = 0.0  # how late the loop let the timer fire lately (_note_lateness)
         self._wake: asyncio.Future[bool] | None = None
         #: frames read when another bus's reader woke (prefetch), for the next batch
         self._carry: list[Frame] = []
@@ -509,18 +512,25 @@ class SocketcanReader:
 
     def _retime(self, now: float) -> None:
         """Set the sleep so that the queue is about QUEUE_FILL full when it ends, from
-        the frames read (by the reader and the ticker) since the last retiming. Frames
-        found at once after a quiet wait are taken to have come within a millisecond."""
+        the frames read (by the reader and the ticker) since the last retiming, less
+        the loop's recent lateness. Frames found at once after a quiet wait are taken
+        to have come within a millisecond."""
         rate = (self.frames_read - self._rate_counted) / max(now - self._rate_since, 1e-3)
         self._restart_rate(now)
         self._delay = (
-            min(COALESCE_MAX_S, max(COALESCE_MIN_S, self.wake_frames / rate))
+            min(COALESCE_MAX_S, max(COALESCE_MIN_S, self.wake_frames / rate - self._stall))
             if rate > 0
             else COALESCE_MAX_S
         )
 
     def _restart_rate(self, now: float) -> None:
         self._rate_since, self._rate_counted = now, self.frames_read
+
+    def _note_lateness(self, late: float) -> None:
+        """The timer fired ``late`` seconds after its time: the loop was busy (a long
+        tick at a high rate). The queue keeps filling meanwhile, so the sleep is
+        shortened by the longest recent lateness, which fades by a tenth a wake-up."""
+        self._stall = min(COALESCE_MAX_S, max(late, self._stall * 0.9))
 
     def _drain_with_carry(self) -> list[Frame]:
         """The frames kept by :meth:`prefetch`, then every frame queued now; raises
@@ -598,6 +608,8 @@ class SocketcanReader:
                     self._timer = loop.call_later(self._delay, _timed_out, wake)
                     try:
                         timed_out = await wake
+                        if timed_out:
+                            self._note_lateness(loop.time() - self._timer.when())
                     finally:
                         self._timer.cancel()
                         self._timer = self._wake = None
