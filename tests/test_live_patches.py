@@ -23,6 +23,7 @@ from canwatch.live import LiveRuntime
 from canwatch.live.delta import COUNTER_INTERVAL, device_patch
 from canwatch.protocol import ServerMessage
 from canwatch.sources.demo import DemoRobot
+from tests.scenario import HEARTBEAT, heartbeat_payload
 from tests.test_api import SPARK12_STATUS1
 
 SERVER_MESSAGE: TypeAdapter[Any] = TypeAdapter(ServerMessage)
@@ -183,6 +184,34 @@ def test_a_quiet_devices_share_of_the_bus_follows_the_other_devices(tmp_path: Pa
     assert rest[key]["load_share"] == 0.2  # 50 of the bus's 250 frames, all alike
     assert client[key]["load_share"] == rest[key]["load_share"]
     assert client == rest
+
+
+def test_the_heartbeats_age_follows_the_bus_clock_once_a_second(tmp_path: Path) -> None:
+    """A bus's Match is re-sent when the heartbeat's content changes or it flips ok <->
+    lost; its age_ms also moves with the bus's clock alone (the heartbeat stopped while
+    the devices go on, or the last frames of a replay came after its last heartbeat),
+    so it goes out once a second like a counter. Before, the dashboard kept the age of
+    the flip (about 100 ms) while REST counted on (CI read 0.0 for 10.0 at the end of a
+    replay)."""
+    t0 = 1000.0
+    beat = heartbeat_payload(enabled=True, match_time=100)
+    frames = [Frame(round(t0 + n * 0.02, 6), "can_s0", HEARTBEAT, beat) for n in range(50)]
+    frames += [
+        Frame(round(t0 + n * 0.02 + 0.01, 6), "can_s0", SPARK12_STATUS1, bytes(8))
+        for n in range(150)
+    ]
+    driver = Driver(tmp_path, frames)
+    rt = driver.runtime
+    client: dict[str, dict[str, Any]] = {}
+    ages: list[float] = []
+    for _ in range(60):  # 1 s of heartbeats, 2 more of devices, 3 s without frames
+        for m in driver.tick()["match"]:
+            client[m["bus"]] = m
+            ages.append(m["age_ms"])
+    (rest,) = rt.match_dicts()
+    assert rest["heartbeat_ok"] is False and rest["age_ms"] > 1900
+    assert client["can_s0"] == rest
+    assert sum(a > 500 for a in ages) >= 2  # the lost heartbeat's age counted on, each second
 
 
 def test_counters_only_sends_are_spread_over_the_second(tmp_path: Path) -> None:

@@ -225,7 +225,8 @@ class DeltaBuilder:
         self.counter_slots = max(1, math.ceil(delta_hz * COUNTER_INTERVAL - 1e-9))
         # (state, health state) sent, mono time sent, frames sent
         self._sent_buses: dict[str, tuple[Any, float, int]] = {}
-        self._sent_match: dict[str, tuple[Any, float]] = {}
+        # (signature, mono time sent, the bus's log clock then)
+        self._sent_match: dict[str, tuple[Any, float, float]] = {}
         self._sent_sources: tuple[Any, ...] | None = None
         self._sources_sent_at = -math.inf
         self._alarms_version = state.monitor.alarms.version
@@ -363,7 +364,10 @@ class DeltaBuilder:
             signature = (match.latest, heartbeat_ok, clock_synced, min_voltage)
             last = sent.get(name)
             changed = last is None or last[0] != signature
-            due = match.dirty and (last is None or now - last[1] >= COUNTER_INTERVAL)
+            # the heartbeat's age moves with the bus's clock alone (a heartbeat that
+            # stopped while the bus goes on, the end of a replay): a counter, once a second
+            moved = match.dirty or last is None or last[2] != now_log
+            due = moved and (last is None or now - last[1] >= COUNTER_INTERVAL)
             if changed or due:
                 live = match.to_live_dict(monitor.spec, now_log, wall)
                 if live is None:
@@ -371,7 +375,7 @@ class DeltaBuilder:
                 live["match_min_voltage"] = min_voltage
                 out.append(live)
                 match.dirty = False
-                sent[name] = (signature, now)
+                sent[name] = (signature, now, now_log)
         return out
 
     def _changed_sources(self, now: float) -> list[dict[str, Any]] | None:
