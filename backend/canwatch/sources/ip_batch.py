@@ -2,11 +2,12 @@
 
 Starting ``ip`` costs far more than what it then does: a fork, an exec, the dynamic
 linker and libbpf, then one netlink dump (about 2 ms of CPU a poll here with canwatch's
-side of the spawn, 0.05 ms in batch mode: BENCHMARKS.md, footprint). In batch mode one ``ip`` reads commands from its stdin and, with
-``-json``, writes each command's answer as one JSON line and flushes it (iproute2's
-JSON writer flushes when a command's document ends; 6.1 here, a test holds it). So the
-bus health poller keeps one child and writes ``link show`` to it each poll: the same
-program, the same JSON, the same parser as a one-shot call, without the start-up.
+side of the spawn, 0.05 ms in batch mode: BENCHMARKS.md, footprint). In batch mode one
+``ip`` reads commands from its stdin and, with ``-json``, writes each command's answer
+as one JSON line and flushes it (iproute2's JSON writer flushes when a command's
+document ends; 6.1 here, a test holds it). So the bus health poller keeps one child
+and writes ``link show`` to it each poll: the same program, the same JSON, the same
+parser as a one-shot call, without the start-up.
 
 Bounded like a one-shot call: an answer must come within the timeout and fit
 ``max_output`` bytes, else the child is killed and the ask fails; the next ask starts a
