@@ -145,3 +145,36 @@ def test_quirks_are_noted_per_pair() -> None:
     quirk = tables.quirk(1, 4)
     assert quirk is not None and "Victor SPX" in quirk.note
     assert tables.quirk(2, 4) is None
+
+
+def test_the_payloads_a_pairs_rules_read_are_listed_once() -> None:
+    tables = load_model_tables()
+    assert tables.payload_apis(2, 5) == (0x2E0, 0x0C5)  # SPARK: status 0, motor interface
+    assert tables.has_payload_rules(2, 5)
+    assert tables.payload_apis(2, 4) == () and not tables.has_payload_rules(2, 4)
+
+
+def test_a_kept_identity_follows_the_payloads_its_rules_read() -> None:
+    """refresh_identity keeps its inputs and skips a device whose apis and read payloads
+    did not change: the model must still follow a new status 0, and stay once named."""
+    from canwatch.frame import Frame
+    from canwatch.monitor.monitor import Monitor
+    from canwatch.spec import load_spec
+
+    monitor = Monitor(load_spec())
+    status0 = 2 << 24 | 5 << 16 | 0x2E0 << 6 | 3
+    status1 = 2 << 24 | 5 << 16 | 0x2E1 << 6 | 3
+
+    def send(t: float, arb: int, data: bytes) -> str:
+        monitor.process([Frame(t, "can0", arb, data)])
+        (device,) = monitor.devices.values()
+        return monitor.device_ref(device).label
+
+    assert send(1.00, status0, _status0(0)) == "SPARK MAX/Flex #3"
+    assert send(1.01, status1, bytes(8)) == "SPARK MAX/Flex #3"  # a new api, same answer
+    for i in range(5):  # the same payloads: nothing to recompute
+        assert send(1.02 + i * 0.01, status0, _status0(0)) == "SPARK MAX/Flex #3"
+    assert send(1.10, status0, _status0(1)) == "SPARK Flex #3"  # the read payload changed
+    # a later status 0 without the field is no evidence against it (models.json)
+    assert send(1.11, status0, _status0(0)) == "SPARK Flex #3"
+    assert send(1.12, status0, _status0(0)) == "SPARK Flex #3"

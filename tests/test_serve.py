@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import io
 import json
 import os
@@ -208,3 +209,28 @@ async def test_the_servers_loop_sleeps_long_and_still_stops_at_once(
     server.should_exit = True
     await asyncio.wait_for(task, 10.0)  # not the 60 s sleep
     assert counters == [0, 10]  # one more look, then out; the Date header's count kept
+
+
+async def test_the_serving_process_keeps_start_up_out_of_the_gcs_scans() -> None:
+    """While it serves, what start-up built is frozen and the young generation is
+    collected every YOUNG_GC_THRESHOLD allocations; both are put back at shutdown (a
+    test process, or a second server in it, gets CPython's settings again)."""
+    before = gc.get_threshold()
+    assert gc.get_freeze_count() == 0
+    server = make_server(FastAPI(), Settings(port=0), out=io.StringIO())
+    task = asyncio.create_task(server.serve())
+    deadline = time.monotonic() + 10
+    while not server.started:
+        assert time.monotonic() < deadline and not task.done()
+        await asyncio.sleep(0.01)
+    await asyncio.sleep(0.05)  # the main loop has begun
+    try:
+        assert gc.get_threshold()[0] == max(before[0], server_module.YOUNG_GC_THRESHOLD)
+        assert gc.get_threshold()[1:] == before[1:]
+        assert gc.get_freeze_count() > 1000  # modules, the app, ...
+        assert gc.isenabled()
+    finally:
+        server.should_exit = True
+        await asyncio.wait_for(task, 10.0)
+    assert gc.get_threshold() == before
+    assert gc.get_freeze_count() == 0

@@ -10,12 +10,19 @@ uvicorn's main loop wakes ten times a second to notice a shutdown request (and
 refreshes its ``Date`` header once a second). Beside a robot program every wake-up
 costs a cold core (BENCHMARKS.md, footprint), so canwatch's wakes once a second and at
 once when ``should_exit`` is set (by a signal, the lifespan or a test).
+
+While it serves, the cyclic GC is tuned for a long-lived process (``serving_gc``): what
+start-up built (modules, spec tables, the app) is frozen out of the collector's scans,
+and its young generation is collected every YOUNG_GC_THRESHOLD allocations instead of
+700, so the live frames (the reader's, the raw ring's: seconds old at most, freed by
+reference counting) are no longer scanned a few times a second on their way out.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import signal
 import socket
 import sys
@@ -55,6 +62,24 @@ SEND_BUFFER_BYTES = 64 * 1024
 MAIN_LOOP_S = 1.0
 #: uvicorn's on_tick(counter) refreshes the Date header when counter % 10 == 0
 _UVICORN_TICKS_PER_S = 10
+#: young-generation collections while serving: every 50,000 tracked allocations (about
+#: 15 s at the realistic load) instead of CPython's 700 (four a second). Only cyclic
+#: garbage waits for a collection; everything else is freed by reference counting.
+YOUNG_GC_THRESHOLD = 50_000
+
+
+@contextlib.contextmanager
+def serving_gc() -> Generator[None, None, None]:
+    """The GC of a long-lived server (see the module docstring), restored after."""
+    thresholds = gc.get_threshold()
+    gc.collect()  # start-up's garbage goes now, not into the frozen generation
+    gc.freeze()
+    gc.set_threshold(max(thresholds[0], YOUNG_GC_THRESHOLD), *thresholds[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*thresholds)
+        gc.unfreeze()
 
 
 class CanwatchServer(uvicorn.Server):
@@ -86,13 +111,14 @@ class CanwatchServer(uvicorn.Server):
         event = asyncio.Event()
         self._exit_requested = (asyncio.get_running_loop(), event)
         try:
-            counter = 0
-            should_exit = await self.on_tick(counter)
-            while not should_exit:
-                counter = (counter + _UVICORN_TICKS_PER_S) % 864_000  # uvicorn's wrap
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(event.wait(), MAIN_LOOP_S)
+            with serving_gc():
+                counter = 0
                 should_exit = await self.on_tick(counter)
+                while not should_exit:
+                    counter = (counter + _UVICORN_TICKS_PER_S) % 864_000  # uvicorn's wrap
+                    with contextlib.suppress(TimeoutError):
+                        await asyncio.wait_for(event.wait(), MAIN_LOOP_S)
+                    should_exit = await self.on_tick(counter)
         finally:
             self._exit_requested = None
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Collection, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -113,14 +113,30 @@ class ModelTables:
                 return q
         return None
 
+    # payload_apis' answers, one per pair asked (the rules never change)
+    _payload_apis: dict[tuple[int, int], tuple[int, ...]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
+
+    def payload_apis(self, device_type: int, manufacturer: int) -> tuple[int, ...]:
+        """The apis whose payloads this pair's rules read, in order (empty: none)."""
+        pair = (device_type, manufacturer)
+        found = self._payload_apis.get(pair)
+        if found is None:
+            found = self._payload_apis[pair] = tuple(
+                dict.fromkeys(
+                    r.payload.api
+                    for r in self.rules
+                    if r.payload is not None
+                    and r.device_type == device_type
+                    and r.manufacturer == manufacturer
+                )
+            )
+        return found
+
     def has_payload_rules(self, device_type: int, manufacturer: int) -> bool:
         """Can more frames of the same apis still change this pair's model?"""
-        return any(
-            r.payload is not None
-            and r.device_type == device_type
-            and r.manufacturer == manufacturer
-            for r in self.rules
-        )
+        return bool(self.payload_apis(device_type, manufacturer))
 
 
 def _hit(api: int, ranges: tuple[ApiRange, ...]) -> bool:

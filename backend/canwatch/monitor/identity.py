@@ -41,10 +41,18 @@ def refresh_identity(
     A model named by a payload rule (a SPARK Flex from its status 0) stays once seen:
     the field is constant, and a later frame without it is not evidence against it.
     """
-    n = len(device.apis)
+    apis = device.apis
     pair = (device.device_type, device.manufacturer)
-    reads_payloads = tables.has_payload_rules(*pair)
-    if device.identity_apis == n and not reads_payloads:
+    # everything the answer depends on: the apis seen (the rules and layouts test api
+    # ids, and the monitor never drops one) and the payloads the pair's rules read; the
+    # same inputs give the same answer (a kept payload-named model stays kept)
+    read = tables.payload_apis(*pair)
+    key: object = (
+        (len(apis), *(apis[a].last_data if a in apis else None for a in read))
+        if read
+        else len(apis)
+    )
+    if device.identity_key == key:
         return
     entry = (
         roster.lookup(device.bus, device.device_type, device.manufacturer, device.device_number)
@@ -65,7 +73,7 @@ def refresh_identity(
         what(spec, model, *pair),
         device.device_number,
     )
-    device.identity_apis = n
+    device.identity_key = key
 
 
 def _from_payload(tables: ModelTables, device: DeviceState) -> bool:

@@ -185,7 +185,7 @@ class DeviceState:
         "frames",
         "frames_at_window",
         "frames_per_s",
-        "identity_apis",
+        "identity_key",
         "judged",
         "key",
         "label",
@@ -222,11 +222,12 @@ class DeviceState:
         self.unanswered = False  # device_unanswered raised (commanded, never answered)
         self.outage_end: float | None = None  # when its latest outage ended
         self.quiet_end: float | None = None  # end of its latest short whole-device silence
-        # identity, recomputed when its set of apis grows (Monitor.identity)
+        # identity, recomputed when its set of apis grows or a payload a model rule
+        # reads changes (identity.refresh_identity, which keeps its inputs here)
         self.model: str | None = None
         self.layout: str | None = None
         self.label = ""
-        self.identity_apis = -1
+        self.identity_key: object = None
         self.frames = 0  # frames it sent itself
         self.first_seen: float | None = None
         self.last_seen: float | None = None
