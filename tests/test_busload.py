@@ -438,6 +438,17 @@ def test_bulk_extended8_matches_reference(pairs: list[tuple[int, bytes]]) -> Non
     assert busload.extended8_total(ids, payloads) == sum(expected)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(ext_id, payload8), min_size=0, max_size=40))
+def test_payloads_after_their_ids_headers_match_reference(
+    pairs: list[tuple[int, bytes]],
+) -> None:
+    """The monitor's lean path: each id's header8 once, its payloads in one loop."""
+    heads = [busload.extended8_header(arb) for arb, _ in pairs]
+    expected = [reference_bits(frame(arb, data))[0] for arb, data in pairs]
+    assert busload.payload8_bits(heads, [data for _, data in pairs]) == expected
+
+
 def test_bulk_extended8_numpy_path_on_random_frames() -> None:
     rng = random.Random(77)
     ids = [rng.getrandbits(29) for _ in range(2000)] + [0, 0x1FFFFFFF] * 10

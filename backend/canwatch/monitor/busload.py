@@ -402,42 +402,57 @@ def plain_bits(arb_id: int, extended: bool, data: bytes) -> int:
     return width + 8 * n + 15 + stuff + _CLASSIC_TRAILER
 
 
-def _plain8(state: int, crc: int, fixed: int, data: bytes) -> int:
-    """8-byte payload after a header that left stuffing ``state`` and CRC ``crc``.
+#: Where an 8-byte payload's count starts from after its id's header: the stuffing
+#: state, the CRC register, and every bit but the payload's and the CRC's stuff bits.
+Header8 = tuple[int, int, int]
 
-    ``fixed`` is every bit but the payload's and the CRC's stuff bits. Four unrolled
-    16-bit steps on the compact tables (bytes and a 16-bit array, 640 KiB together):
-    on a cold core, as beside a robot program, a table of Python objects costs more in
-    cache misses than its lookups save (BENCHMARKS.md, footprint).
+
+def payload8_bits(heads: Sequence[Header8], payloads: Sequence[bytes]) -> list[int]:
+    """Bits on the wire of each 8-byte payload after its header (``heads[i]``).
+
+    Four unrolled 16-bit steps a payload on the compact tables (bytes and a 16-bit
+    array, 640 KiB together): on a cold core, as beside a robot program, a table of
+    Python objects costs more in cache misses than its lookups save (BENCHMARKS.md,
+    footprint). The loop is here, not a call a payload: the call cost a third of the
+    count (1.43 against 0.92 us a frame, warm).
     """
+    out: list[int] = []
+    append = out.append
+    table, c, stuff15, unpack = _STUFF16, _CRC15_WORD, _STUFF15, _UNPACK_8
     w0: int
     w1: int
     w2: int
     w3: int
-    w0, w1, w2, w3 = _UNPACK_8(data)
-    table = _STUFF16
-    e = table[state << 16 | w0]
-    stuff = e >> 3
-    e = table[(e & 7) << 16 | w1]
-    stuff += e >> 3
-    e = table[(e & 7) << 16 | w2]
-    stuff += e >> 3
-    e = table[(e & 7) << 16 | w3]
-    stuff += e >> 3
-    c = _CRC15_WORD
-    crc = c[c[c[c[crc << 1 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
-    return fixed + stuff + (_STUFF15[(e & 7) << 15 | crc] >> 3)
+    for (state, crc, fixed), data in zip(heads, payloads, strict=True):
+        w0, w1, w2, w3 = unpack(data)
+        e = table[state << 16 | w0]
+        stuff = e >> 3
+        e = table[(e & 7) << 16 | w1]
+        stuff += e >> 3
+        e = table[(e & 7) << 16 | w2]
+        stuff += e >> 3
+        e = table[(e & 7) << 16 | w3]
+        stuff += e >> 3
+        crc = c[c[c[c[crc << 1 ^ w0] << 1 ^ w1] << 1 ^ w2] << 1 ^ w3]
+        append(fixed + stuff + (stuff15[(e & 7) << 15 | crc] >> 3))
+    return out
+
+
+def _plain8(state: int, crc: int, fixed: int, data: bytes) -> int:
+    """One 8-byte payload after a header that left stuffing ``state`` and CRC ``crc``
+    (``fixed`` as in :data:`Header8`)."""
+    return payload8_bits(((state, crc, fixed),), (data,))[0]
 
 
 # every bit of an extended 8-byte frame but the stuff bits: header, data, CRC, trailer
 _EXTENDED8_FIXED = _EXTENDED_HEADER_BITS + 64 + 15 + _CLASSIC_TRAILER
 
 
-def _plain_extended8(arb_id: int, data: bytes) -> int:
-    """:func:`plain_bits` of an extended id with 8 bytes (a bus of random ids), unrolled.
+def extended8_header(arb_id: int) -> Header8:
+    """Where an 8-byte payload of the 29-bit id ``arb_id`` starts from, unrolled.
 
     The 103 bits SOF .. data are 7 + 6 x 16: the header's top 7 bits, two header
-    words (see _plain_header), four payload words; then the CRC's own 15 bits.
+    words (see _plain_header), then the four payload words of payload8_bits.
     """
     header = (arb_id >> 18 & 0x7FF) << 27 | 0b11 << 25 | (arb_id & 0x3FFFF) << 7 | 8
     h0 = header >> 32
@@ -451,11 +466,16 @@ def _plain_extended8(arb_id: int, data: bytes) -> int:
     e = table[(e & 7) << 16 | h2]
     stuff += e >> 3
     c = _CRC15_WORD
-    return _plain8(e & 7, c[c[c[h0] << 1 ^ h1] << 1 ^ h2], _EXTENDED8_FIXED + stuff, data)
+    return e & 7, c[c[c[h0] << 1 ^ h1] << 1 ^ h2], _EXTENDED8_FIXED + stuff
+
+
+def _plain_extended8(arb_id: int, data: bytes) -> int:
+    """:func:`plain_bits` of an extended id with 8 bytes."""
+    return payload8_bits((extended8_header(arb_id),), (data,))[0]
 
 
 def _plain_short(state: int, crc: int, fixed: int, data: bytes) -> int:
-    """A payload of 0..7 bytes after the header (``fixed`` as for :func:`_plain8`)."""
+    """A payload of 0..7 bytes after the header (``fixed`` as in :data:`Header8`)."""
     stuff = 0
     stuff16, crc16 = _STUFF16, _CRC15_WORD
     n = len(data)
@@ -492,7 +512,7 @@ def plain_bits_function(arb_id: int, extended: bool, length: int) -> Callable[[b
 # that its per-id cache does not answer (97 % of a robot's frames, and every frame of a
 # bus of random ids) to these functions a list at a time (see Monitor.process). Over
 # BULK_MIN frames they count the list with numpy, ~0.25 us a frame instead of 3-5 us;
-# below it they call _plain_extended8 per frame (numpy's fixed cost, ~70 us a call,
+# below it they count in one payload8_bits loop (numpy's fixed cost, ~70 us a call,
 # would dominate). Both give the exact plain_bits() (the tests check them against the
 # bit-list reference).
 #
@@ -587,7 +607,7 @@ def uses_bulk(frames: int) -> bool:
 def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:
     """``[plain_bits(i, True, d) for i, d in zip(ids, payloads)]``, all d 8 bytes long."""
     if not uses_bulk(len(ids)):
-        return list(map(_plain_extended8, ids, payloads))
+        return payload8_bits(list(map(extended8_header, ids)), payloads)
     bits: list[int] = _bulk_extended8(ids, payloads).tolist()
     return bits
 
@@ -595,7 +615,7 @@ def extended8_bits(ids: Sequence[int], payloads: Sequence[bytes]) -> list[int]:
 def extended8_total(ids: Sequence[int], payloads: Sequence[bytes]) -> int:
     """``sum(extended8_bits(ids, payloads))``."""
     if not uses_bulk(len(ids)):
-        return sum(map(_plain_extended8, ids, payloads))
+        return sum(payload8_bits(list(map(extended8_header, ids)), payloads))
     return int(_bulk_extended8(ids, payloads).sum())
 
 

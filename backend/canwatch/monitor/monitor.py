@@ -40,10 +40,13 @@ from canwatch.decode.traffic import OWN, TrafficTable, load_traffic
 from canwatch.frame import Frame
 from canwatch.monitor.busload import (
     BusLoadMeter,
+    Header8,
     LoadWindow,
     extended8_bits,
+    extended8_header,
     extended8_total,
     frame_bits,
+    payload8_bits,
     plain_bits,
     plain_bits_function,
     uses_bulk,
@@ -168,15 +171,16 @@ def _flush_bits(bus: BusState) -> None:
         if uses_bulk(len(kept)):
             counts = extended8_bits([s.arbitration_id for s in kept], payloads)
         else:
-            # frame by frame, each with its id's header counted once (the id's 8-byte
-            # bits_function): half the work of a whole frame's count
-            counts = []
-            append = counts.append
-            for stats, data in zip(kept, payloads, strict=True):
-                if stats.bits_length != 8:
-                    stats.bits_function = plain_bits_function(stats.arbitration_id, True, 8)
-                    stats.bits_length = 8
-                append(stats.bits_function(data))
+            # in one loop, each with its id's header counted once (the id's header8):
+            # half the work of a whole frame's count
+            heads: list[Header8] = []
+            append = heads.append
+            for stats in kept:
+                head = stats.header8
+                if head is None:
+                    head = stats.header8 = extended8_header(stats.arbitration_id)
+                append(head)
+            counts = payload8_bits(heads, payloads)
         total = sum(counts)
         load.nominal_bits += total
         bus.total_bits += total

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from canwatch.decode.can_id import FrcId
-from canwatch.monitor.busload import BusLoadMeter
+from canwatch.monitor.busload import BusLoadMeter, Header8
 from canwatch.monitor.controller import ControllerState
 
 INTERVAL_RING = 128  # recent inter-frame intervals kept per id for the median period
@@ -54,6 +54,7 @@ class IdStats:
         "first_t",
         "frames",
         "gap_limit",
+        "header8",
         "intervals",
         "is_error",
         "is_extended",
@@ -113,6 +114,8 @@ class IdStats:
         # bits is the count of the frame (bits_data, DLC bits_dlc), -1: nothing cached;
         # bits_function(data) counts a payload of bits_length bytes (-1: none built).
         self.bits_function: Callable[[bytes], int] = _nothing_cached
+        # what a 29-bit id's 8-byte payloads are counted from (busload.extended8_header)
+        self.header8: Header8 | None = None
         # period checks against the frame spec (None / inf: no spec, no check)
         self.total_bits = 0  # every bit of this id on the wire so far (top talkers)
         self.expected_period: float | None = None
