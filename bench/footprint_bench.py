@@ -31,6 +31,11 @@ Profiles: the defaults, and ``--lean`` (what the SystemCore package runs).
     .venv/bin/python bench/footprint_bench.py                 # 3 x 60 s per load and profile
     .venv/bin/python bench/footprint_bench.py --quick         # CI: seconds
     .venv/bin/python bench/footprint_bench.py --loads realistic --profiles lean --repeat 5
+    .venv/bin/python bench/footprint_bench.py --server-python /tmp/dvenv/bin/python
+
+The server runs on this interpreter unless ``--server-python`` names another (a venv's
+python with canwatch installed): its build matters, since pyenv's default one (no PGO, no
+LTO) is about 8 % slower than the optimized builds users run (BENCHMARKS.md, footprint).
 
 Exit code 0 when it ran; ``--strict``: 1 when a target is missed. ``--json FILE``.
 """
@@ -317,6 +322,7 @@ def one_run(
     dashboards: int = 1,
     py_spy: tuple[str, Path] | None = None,
     per_thread: bool = False,
+    server_python: str | None = None,
 ) -> Run:
     nt, nt_port = start_nt_server(workdir)
     buses = [f"can_s{i}" for i in range(load.buses)]
@@ -328,7 +334,8 @@ def one_run(
         sender_end.setsockopt(
             socket.SOL_SOCKET, socket.SO_SNDBUF, min(RCVBUF_BYTES, shim.ROBOT_RMEM_MAX)
         )
-    argv = [sys.executable, str(SHIM), "serve", "--host", "127.0.0.1", "--port", "0"]
+    python = server_python or sys.executable
+    argv = [python, str(SHIM), "serve", "--host", "127.0.0.1", "--port", "0"]
     for bus in buses:
         argv += ["--bus", f"socketcan:{bus}"]
     if nt_on:
@@ -489,6 +496,16 @@ def summarize(runs: list[Run]) -> dict[str, Any]:
     }
 
 
+def interpreter(python: str) -> dict[str, str]:
+    """The interpreter that runs the server, as it reports itself: its speed differs by
+    build (BENCHMARKS.md: pyenv's default build, no PGO or LTO, is ~8 % slower here)."""
+    version = subprocess.run(
+        [python, "-c", "import sys; print(sys.version.split()[0])"],
+        capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL, check=True,
+    ).stdout.strip()  # fmt: skip
+    return {"path": python, "version": version}
+
+
 def print_summary(s: dict[str, Any], load: Load) -> None:
     print(
         f"  {s['profile']:<8} CPU {s['cpu_pct_median']:5.2f} % of one core "
@@ -525,6 +542,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )  # fmt: skip
     p.add_argument("--threads", action="store_true", help="print each thread's CPU share")
     p.add_argument(
+        "--server-python", metavar="PYTHON",
+        help="the interpreter that runs the server (a venv's python with canwatch installed; "
+        "default: this one)",
+    )  # fmt: skip
+    p.add_argument(
         "--py-spy", nargs=2, metavar=("PY_SPY", "OUT.txt"),
         help="sample the server with this py-spy over the window (collapsed stacks of running "
         "threads; more py-spy options in $PY_SPY_EXTRA, e.g. --native)",
@@ -540,6 +562,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     profiles = args.profiles.split(",")
     began = time.monotonic()
     print(f"footprint benchmark (load average {load_average()}, {os.cpu_count()} cores)")
+    server_python = interpreter(args.server_python or sys.executable)
+    print(f"server interpreter: {server_python['path']} (Python {server_python['version']})")
     out: list[dict[str, Any]] = []
     missed = 0
     with tempfile.TemporaryDirectory(prefix="canwatch-footprint-") as tmp:
@@ -560,7 +584,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         load, traffic, profile, args.warmup, args.window, Path(tmp), extra,
                         nt_on=not args.no_nt, dashboards=args.dashboards,
                         py_spy=(args.py_spy[0], Path(args.py_spy[1])) if args.py_spy else None,
-                        per_thread=args.threads,
+                        per_thread=args.threads, server_python=args.server_python,
                     )  # fmt: skip
                     runs.append(run)
                 s = summarize(runs)
@@ -583,7 +607,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"load average at end {load_average()}"
     )
     if args.json:
-        args.json.write_text(json.dumps({"results": out}, indent=1))
+        args.json.write_text(json.dumps({"server_python": server_python, "results": out}, indent=1))
     return 1 if args.strict and missed else 0
 
 

@@ -9,6 +9,7 @@ that every figure is there, never how fast anything was (a shared machine).
 from __future__ import annotations
 
 import json
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -53,15 +54,26 @@ def test_lean_counts_the_same_bits_without_numpy(tmp_path: Path) -> None:
 
 def test_footprint_bench_quick_reports_every_figure(tmp_path: Path) -> None:
     out = tmp_path / "footprint.json"
+    # the server on an interpreter of its own (--server-python), here this one wrapped
+    # so that its use shows
+    used = tmp_path / "server-python-used"
+    server_python = tmp_path / "server-python"
+    server_python.write_text(f'#!/bin/sh\necho "$@" >> "{used}"\nexec "{sys.executable}" "$@"\n')
+    server_python.chmod(0o755)
     proc = subprocess.run(
         [
             sys.executable, str(ROOT / "bench" / "footprint_bench.py"), "--quick",
             "--loads", "realistic", "--profiles", "lean", "--json", str(out),
+            "--server-python", str(server_python),
         ],
         capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    (result,) = json.loads(out.read_text())["results"]
+    report = json.loads(out.read_text())
+    assert report["server_python"]["path"] == str(server_python)
+    assert report["server_python"]["version"] == platform.python_version()
+    assert "socketcan_shim.py serve" in used.read_text()  # the server ran on it
+    (result,) = report["results"]
     assert result["load"] == "realistic" and result["profile"] == "lean"
     assert result["lost_max"] == 0 and result["errors"] == []
     assert 0 < result["cpu_pct_median"] < 200 and 20 < result["rss_mb_median"] < 1000
