@@ -584,7 +584,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         load, traffic, profile, args.warmup, args.window, Path(tmp), extra,
                         nt_on=not args.no_nt, dashboards=args.dashboards,
                         py_spy=(args.py_spy[0], Path(args.py_spy[1])) if args.py_spy else None,
-                        per_thread=args.threads, server_python=args.server_python,
+                        per_thread=args.threads, server_python=server_python["path"],
                     )  # fmt: skip
                     runs.append(run)
                 s = summarize(runs)
